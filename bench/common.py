@@ -1,0 +1,70 @@
+"""Shared benchmark plumbing: the JSON shape of shared/BENCHMARKS.md, machine facts, tables."""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+from pathlib import Path
+from typing import Any, Iterable
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def single_thread() -> None:
+    """One thread everywhere (numpy BLAS, OpenCV) for single-core figures."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+        os.environ[var] = "1"
+    try:
+        import cv2
+
+        cv2.setNumThreads(1)
+    except ImportError:
+        pass
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine(renderer: str | None = None) -> dict[str, Any]:
+    m: dict[str, Any] = {"cpu": cpu_name(), "cores": os.cpu_count(), "python": platform.python_version()}
+    if renderer:
+        m["renderer"] = renderer
+    return m
+
+
+def write(bench: str, rows: list[dict[str, Any]], options: dict[str, Any], renderer: str | None = None,
+          out_dir: Path | None = None) -> Path:
+    doc = {
+        "bench": bench,
+        "version": 1,
+        "created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "machine": machine(renderer),
+        "options": options,
+        "rows": rows,
+    }
+    out = (out_dir or RESULTS)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{bench.replace('-', '_')}.json"
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    return path
+
+
+def table(rows: Iterable[dict[str, Any]], columns: list[str]) -> str:
+    """A GitHub-markdown table of ``columns`` (numbers to 3 significant decimals)."""
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+        return str(v)
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for r in rows:
+        lines.append("| " + " | ".join(fmt(r.get(c, "")) for c in columns) + " |")
+    return "\n".join(lines)

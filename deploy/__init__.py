@@ -1,0 +1,1 @@
+"""Deployment: the `studio` command, the launcher, Zenoh and studio configs, unit templates."""

@@ -1,0 +1,61 @@
+# Default studio: two robot cameras (RX-160L with tilt-pan-tilt head, RX-90) and the overhead
+# stereo pair, all on this machine. World frame: z up, floor z = 0, the set (wall) along y = +3,
+# robots on the audience side (negative y) looking towards +y.
+name: studio-a
+zenoh:
+  mode: client
+  connect: ["tcp/127.0.0.1:7447"]
+router_listen: ["tcp/127.0.0.1:7447"]
+
+robots:
+  - id: rx160l
+    model: RX160L
+    base: {xyz: [-1.0, -3.6, 0.0], yaw_deg: 90.0}
+    camera:
+      id: cam1
+      width: 640
+      height: 480
+      hfov_range_deg: [8.0, 60.0]
+      focus_range_m: [0.5, 20.0]
+      freed: {camera_id: 1, destinations: ["127.0.0.1:40000"]}
+  - id: rx90
+    model: RX90
+    base: {xyz: [1.4, -3.0, 0.6], yaw_deg: 90.0}   # on a 0.6 m pedestal
+    camera:
+      id: cam2
+      width: 640
+      height: 480
+      hfov_range_deg: [10.0, 60.0]
+      focus_range_m: [0.5, 20.0]
+      freed: {camera_id: 2, destinations: ["127.0.0.1:40000"]}
+
+# Calibrated overhead rig (written by `studio calibrate overhead`; X_cam = R(rvec) X_world + tvec).
+overhead:
+  box_m: [0.5, 0.35, 1.75]
+  cameras:
+    - {id: overhead_left, width: 640, height: 480, fx: 268.51, fy: 268.51, cx: 320.0, cy: 240.0,
+       rvec: [0.0409, -2.85212, -0.29513], tvec: [-0.28869, -0.21247, 4.92255]}
+    - {id: overhead_right, width: 640, height: 480, fx: 268.51, fy: 268.51, cx: 320.0, cy: 240.0,
+       rvec: [0.0409, 2.85212, 0.29513], tvec: [0.28869, -0.21247, 4.92255]}
+
+presenter:
+  height_m: 1.78
+  build: 1.0
+  shirt_rgb: [0.15, 0.25, 0.6]
+  trousers_rgb: [0.15, 0.15, 0.18]
+
+rundown_file: deploy/rundowns/sample_show.yaml
+data_dir: data
+sim: {scenario: greenwall_walk, lockstep: false, renderer: auto, seed: 0, loop: true}
+api: {host: 127.0.0.1, port: 8000}
+
+services:
+  - {name: sim, kind: sim}
+  - {name: tracker_cam1, kind: person_tracker, params: {camera: cam1}}
+  - {name: tracker_cam2, kind: person_tracker, params: {camera: cam2}}
+  - {name: overhead, kind: overhead_tracker}
+  - {name: handover, kind: handover}
+  - {name: controller_rx160l, kind: robot_controller, params: {robot: rx160l}}
+  - {name: controller_rx90, kind: robot_controller, params: {robot: rx90}}
+  - {name: rundown, kind: rundown}
+  - {name: api, kind: api}

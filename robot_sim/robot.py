@@ -1,0 +1,194 @@
+"""Simulated camera robot: the CS-8-like low-level joint interface (issue 3 §5, paper Sec. III-F).
+
+The paper drives the Stäubli CS-8 controller through its low-level interface with externally
+computed joint setpoints. This module is that interface's simulated side, pure (no pybullet,
+no clock): :meth:`SimRobot.command` takes a position / velocity / hold setpoint (up to 250 Hz)
+plus zoom and focus, checks it against the robot's position, velocity and acceleration limits,
+and returns a :class:`Fault` naming the joint for every violation; :meth:`SimRobot.step` moves
+the joints one 4 ms control tick towards the (clamped) setpoint, never faster than the speed
+limit and never accelerating harder than the acceleration limit. A limit-violating command is
+clamped, never obeyed. Velocity setpoints older than ``WATCHDOG_S`` decay to a stop.
+Departures: no dynamics or PID (the CS-8's servo loop is taken as ideal within the limits).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kinematics as kin
+
+TICK_S = 0.004  # 250 Hz control cycle
+TOLERANCE = 0.05  # 5 % over a limit before a command counts as exceeding it
+WATCHDOG_S = 0.1
+ZOOM_FULL_RANGE_S = 1.5  # zoom motor: end to end
+FOCUS_FULL_RANGE_S = 1.0
+
+
+@dataclass(frozen=True)
+class Fault:
+    robot: str
+    joint: str  # joint name, or "zoom" / "focus" / "command"
+    kind: str  # position | velocity | acceleration | zoom | focus | command
+    commanded: float
+    limit: float
+    reason: str
+
+
+class SimRobot:
+    """Joint state and limit enforcement of one robot; the camera pose comes from kinematics.fk."""
+
+    def __init__(self, robot_id: str, model: kin.RobotModel, base_T: np.ndarray,
+                 hfov_range: tuple[float, float], focus_range: tuple[float, float],
+                 q0: np.ndarray | None = None, hfov0: float | None = None, focus0: float = 3.0):
+        self.id, self.model, self.base_T = robot_id, model, np.asarray(base_T, float)
+        self.hfov_range, self.focus_range = tuple(hfov_range), tuple(focus_range)
+        self.q = model.clamp(model.home_q if q0 is None else np.asarray(q0, float))
+        self.qd = np.zeros(model.dof)
+        self.mode = "hold"
+        self.q_target = self.q.copy()
+        self.qd_target = np.zeros(model.dof)
+        self.v_ff = np.zeros(model.dof)
+        self.ff_until = -1.0
+        self.hfov = float(np.clip(hfov0 if hfov0 is not None else sum(hfov_range) / 2, *hfov_range))
+        self.focus = float(np.clip(focus0, *focus_range))
+        self.hfov_target, self.focus_target = self.hfov, self.focus
+        self.time = 0.0
+        self.last_cmd_time: float | None = None
+        self.last_cmd_q: np.ndarray | None = None
+        self.last_cmd_v = np.zeros(model.dof)
+        self.faults = 0
+
+    # ---------------------------------------------------------------- commands
+    def _fault(self, out: list, joint: str, kind: str, commanded: float, limit: float, reason: str) -> None:
+        self.faults += 1
+        out.append(Fault(self.id, joint, kind, float(commanded), float(limit), reason))
+
+    def command(self, mode: str = "position", q=None, qd=None, zoom_hfov_deg: float | None = None,
+                focus_m: float | None = None) -> list[Fault]:
+        """Accept one setpoint at the current sim time; return the faults it raised."""
+        m, faults = self.model, []
+        names = m.joint_names
+        dt = TICK_S if self.last_cmd_time is None else min(max(self.time - self.last_cmd_time, TICK_S), 0.1)
+        streaming = self.last_cmd_time is not None and self.time - self.last_cmd_time <= 3 * TICK_S + 1e-9
+        if mode == "position":
+            if q is None or len(q) != m.dof or not np.all(np.isfinite(np.asarray(q, float))):
+                self._fault(faults, "command", "command", float("nan"), m.dof,
+                            f"position setpoint needs {m.dof} finite joint values, got {q!r}; refused")
+                return faults
+            q = np.asarray(q, float)
+            qc = m.clamp(q)
+            for i in np.nonzero(np.abs(qc - q) > 1e-9)[0]:
+                lim = m.upper[i] if q[i] > m.upper[i] else m.lower[i]
+                self._fault(faults, names[i], "position", q[i], lim,
+                            f"{names[i]} setpoint {math.degrees(q[i]):.2f}° beyond the limit "
+                            f"{math.degrees(lim):.2f}°; clamped")
+            prev = self.q_target if self.last_cmd_q is None else self.last_cmd_q
+            v = (qc - prev) / dt
+            for i in np.nonzero(np.abs(v) > m.max_speed * (1 + TOLERANCE))[0]:
+                self._fault(faults, names[i], "velocity", v[i], m.max_speed[i],
+                            f"{names[i]} setpoint implies {math.degrees(abs(v[i])):.1f}°/s, limit "
+                            f"{math.degrees(m.max_speed[i]):.1f}°/s; motion clamped")
+            if streaming:
+                a = (v - self.last_cmd_v) / dt
+                for i in np.nonzero(np.abs(a) > m.max_accel * (1 + TOLERANCE))[0]:
+                    self._fault(faults, names[i], "acceleration", a[i], m.max_accel[i],
+                                f"{names[i]} setpoints imply {math.degrees(abs(a[i])):.0f}°/s², limit "
+                                f"{math.degrees(m.max_accel[i]):.0f}°/s²; motion clamped")
+            self.mode = "position"
+            self.q_target = qc
+            self.v_ff = np.clip(v, -m.max_speed, m.max_speed)
+            self.ff_until = self.time + dt
+            self.last_cmd_q, self.last_cmd_v = qc, v
+        elif mode == "velocity":
+            if qd is None or len(qd) != m.dof or not np.all(np.isfinite(np.asarray(qd, float))):
+                self._fault(faults, "command", "command", float("nan"), m.dof,
+                            f"velocity setpoint needs {m.dof} finite joint values, got {qd!r}; refused")
+                return faults
+            qd = np.asarray(qd, float)
+            qdc = np.clip(qd, -m.max_speed, m.max_speed)
+            for i in np.nonzero(np.abs(qd) > m.max_speed * (1 + TOLERANCE))[0]:
+                self._fault(faults, names[i], "velocity", qd[i], m.max_speed[i],
+                            f"{names[i]} velocity setpoint {math.degrees(qd[i]):.1f}°/s beyond "
+                            f"{math.degrees(m.max_speed[i]):.1f}°/s; clamped")
+            prev_v = self.qd_target if self.mode == "velocity" else self.qd
+            a = (qdc - prev_v) / dt
+            if streaming or self.mode != "velocity":
+                for i in np.nonzero(np.abs(a) > m.max_accel * (1 + TOLERANCE))[0]:
+                    self._fault(faults, names[i], "acceleration", a[i], m.max_accel[i],
+                                f"{names[i]} velocity step implies {math.degrees(abs(a[i])):.0f}°/s², limit "
+                                f"{math.degrees(m.max_accel[i]):.0f}°/s²; acceleration clamped")
+            self.mode = "velocity"
+            self.qd_target = qdc
+            self.last_cmd_q, self.last_cmd_v = None, qdc
+        elif mode == "hold":
+            self.mode = "hold"
+            self.q_target = self.q.copy()
+            self.v_ff[:] = 0
+            self.last_cmd_q, self.last_cmd_v = None, np.zeros(m.dof)
+        else:
+            self._fault(faults, "command", "command", float("nan"), 0, f"unknown mode {mode!r}; refused")
+            return faults
+        if zoom_hfov_deg is not None:
+            lo, hi = self.hfov_range
+            if not math.isfinite(zoom_hfov_deg) or zoom_hfov_deg < lo - 1e-9 or zoom_hfov_deg > hi + 1e-9:
+                lim = lo if (math.isfinite(zoom_hfov_deg) and zoom_hfov_deg < lo) else hi
+                self._fault(faults, "zoom", "zoom", zoom_hfov_deg, lim,
+                            f"zoom {zoom_hfov_deg}° outside the lens range [{lo}, {hi}]°; clamped")
+            self.hfov_target = float(np.clip(zoom_hfov_deg if math.isfinite(zoom_hfov_deg) else self.hfov, lo, hi))
+        if focus_m is not None:
+            lo, hi = self.focus_range
+            if not math.isfinite(focus_m) or focus_m < lo - 1e-9 or focus_m > hi + 1e-9:
+                lim = lo if (math.isfinite(focus_m) and focus_m < lo) else hi
+                self._fault(faults, "focus", "focus", focus_m, lim,
+                            f"focus {focus_m} m outside the lens range [{lo}, {hi}] m; clamped")
+            self.focus_target = float(np.clip(focus_m if math.isfinite(focus_m) else self.focus, lo, hi))
+        self.last_cmd_time = self.time
+        return faults
+
+    # ---------------------------------------------------------------- motion
+    def step(self, dt: float = TICK_S) -> None:
+        """Advance ``dt`` seconds in 4 ms ticks."""
+        n = max(1, int(round(dt / TICK_S)))
+        for _ in range(n):
+            self._tick(dt / n)
+
+    def _tick(self, h: float) -> None:
+        m = self.model
+        if self.mode == "velocity":
+            stale = self.last_cmd_time is None or self.time - self.last_cmd_time > WATCHDOG_S
+            v_des = np.zeros(m.dof) if stale else self.qd_target.copy()
+            # brake before a position limit
+            room_hi, room_lo = m.upper - self.q, self.q - m.lower
+            v_des = np.minimum(v_des, np.sqrt(2 * m.max_accel * np.maximum(room_hi, 0)))
+            v_des = np.maximum(v_des, -np.sqrt(2 * m.max_accel * np.maximum(room_lo, 0)))
+        else:
+            e = self.q_target - self.q
+            ff = self.v_ff if self.time < self.ff_until - 1e-12 else 0.0
+            v_des = ff + np.sign(e) * np.minimum(np.sqrt(2 * m.max_accel * np.abs(e)) * 0.9, np.abs(e) / h)
+        v_des = np.clip(v_des, -m.max_speed, m.max_speed)
+        dv = np.clip(v_des - self.qd, -m.max_accel * h, m.max_accel * h)
+        qd = np.clip(self.qd + dv, -m.max_speed, m.max_speed)
+        q = self.q + 0.5 * (self.qd + qd) * h
+        hit = (q > m.upper) | (q < m.lower)
+        q = np.clip(q, m.lower, m.upper)
+        qd[hit] = 0.0
+        self.q, self.qd = q, qd
+        zr = (self.hfov_range[1] - self.hfov_range[0]) / ZOOM_FULL_RANGE_S * h
+        self.hfov += float(np.clip(self.hfov_target - self.hfov, -zr, zr))
+        fr = (self.focus_range[1] - self.focus_range[0]) / FOCUS_FULL_RANGE_S * h
+        self.focus += float(np.clip(self.focus_target - self.focus, -fr, fr))
+        self.time += h
+
+    # ---------------------------------------------------------------- poses
+    def link_poses_world(self) -> dict[str, np.ndarray]:
+        F = kin.fk(self.model, self.q)
+        return {k: self.base_T @ v for k, v in F.items()}
+
+    def camera_T(self) -> np.ndarray:
+        """World pose of ``camera_optical`` (OpenCV axes)."""
+        return self.base_T @ kin.fk_camera(self.model, self.q[None])[0]
+
+    def flange_T(self) -> np.ndarray:
+        return self.base_T @ kin.fk_camera(self.model, self.q[None], "flange")[0]

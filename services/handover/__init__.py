@@ -1,0 +1,5 @@
+"""Loss detection and handover between trackers (paper Sec. III-A, III-E; issue 7).
+
+loss        -- likelihood test with an adaptive reference P_ref (pure)
+projection  -- the overhead 3D estimate projected into a posed, zoomed robot camera (pure)
+"""

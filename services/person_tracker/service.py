@@ -1,0 +1,299 @@
+"""Person-tracker service: one process per robot camera (paper Sec. III-A, III-C; issue 4 §2).
+
+Wraps the pure :class:`~services.person_tracker.tracker.PersonTracker` with Zenoh I/O:
+
+* frames come from a registered frame source (``params.source.type``: ``zenoh`` — the simulated
+  or any published camera stream — or ``opencv`` — a file, device or RTSP URL), see sources.py;
+* every accepted frame yields one ``Track2D`` on ``keys.track2d(camera)`` carrying that frame's
+  ``seq``, ``sim_time`` and ``wall_time``, the estimate s̄, its covariance and P(z | s̄);
+* ``TrackerCommand`` on ``keys.tracker_command(camera)``: ``start``, ``stop``, ``redetect``
+  (frontal-face re-detection on the next frames, Sec. III-B) and ``init`` (x, y, h[, θ]);
+* a frame of the wrong size or pixel format is dropped with an ``Event`` (kind ``bad_frame``)
+  naming what is wrong — the service keeps running;
+* in lockstep it declares the liveliness token ``keys.lockstep_consumer(name)`` and publishes a
+  ``LockstepAck`` on ``keys.lockstep_ack(name)`` for every frame it received, after its track.
+
+Frames are processed on one worker thread from a one-slot mailbox (keep-latest: when tracking
+falls behind a real-time stream, the older frame is dropped and counted, never queued).
+
+Params (``services[NAME].params``): see :class:`Params`.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from middleware import keys
+from middleware.config import ConfigError, validate
+from middleware.schemas import Frame, LockstepAck, Track2D, TrackerCommand
+from middleware.service import Service, ServiceConfig, run_main
+
+from .face import FaceBoxMapping, FaceDetector
+from .kalman import PoseFilterSettings
+from .omega import OmegaProportions
+from .sources import FrameSource, make_source
+from .tracker import PersonTracker, TrackerSettings
+
+__all__ = ["Params", "TrackerApp", "main"]
+
+KIND = "person_tracker"
+
+
+class Params(BaseModel):
+    """``services[NAME].params`` of a person tracker."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    camera: str = Field(min_length=1)
+    source: dict[str, Any] = {"type": "zenoh"}          # {type: zenoh|opencv, …that source's params}
+    motion_model: Literal["brownian", "constant_velocity"] = "brownian"
+    width: int | None = Field(None, gt=0)                # expected frame size; default: the camera's
+    height: int | None = Field(None, gt=0)
+    pixel_formats: list[Literal["rgb8", "bgr8", "gray8"]] = ["rgb8", "bgr8"]
+    lockstep: bool | None = None                         # default: studio.sim.lockstep
+    consumer: str | None = None                          # lockstep consumer name; default: the service name
+    autostart: bool = True
+    init_pose: list[float] | None = None                 # x, y, h[, θ] at start
+    auto_redetect: bool = True                           # face re-detection while initializing or lost
+    redetect_every: int = Field(5, ge=1)                 # … on every N-th frame
+    redetect_frames: int = Field(50, ge=1)               # a redetect command tries this many frames
+    lost_likelihood: float = Field(0.0, ge=0.0, lt=1.0)  # > 0: tracker itself declares loss below it
+    backend: Literal["auto", "numpy", "numba"] = "auto"
+    threads: int = Field(1, ge=1)                        # OpenCV threads (face detection)
+
+
+class TrackerApp:
+    """The service's state: tracker, source, command queue and worker thread."""
+
+    def __init__(self, svc: Service, params: Params) -> None:
+        self.svc = svc
+        self.p = params
+        self.camera = params.camera
+        studio = svc.studio
+        width, height = params.width, params.height
+        try:
+            cam = studio.robot_for_camera(params.camera).camera
+            width = width or cam.width
+            height = height or cam.height
+        except KeyError:
+            if width is None or height is None:
+                raise ConfigError(f"invalid config services[{svc.name}].params.camera: no robot carries "
+                                  f"camera {params.camera!r}; give width and height explicitly") from None
+        self.expected = (int(width), int(height))
+        self.lockstep = studio.sim.lockstep if params.lockstep is None else params.lockstep
+        self.consumer = params.consumer or svc.name
+        cv2.setNumThreads(params.threads)
+        pres = studio.presenter
+        settings = TrackerSettings(filter=PoseFilterSettings(motion_model=params.motion_model),
+                                   backend=params.backend, lost_likelihood=params.lost_likelihood)
+        self.tracker = PersonTracker(settings, OmegaProportions.from_presenter(pres.build))
+        self.faces = FaceDetector(mapping=FaceBoxMapping())
+        if not params.autostart:
+            self.tracker.stop()
+        self._init_pose = params.init_pose
+        if params.init_pose is not None and not 3 <= len(params.init_pose) <= 4:
+            raise ConfigError(f"invalid config services[{svc.name}].params.init_pose: need x, y, h[, θ], "
+                              f"got {params.init_pose}")
+        self.source: FrameSource = make_source(dict(params.source), params.camera, svc,
+                                               f"services[{svc.name}].params.source")
+        self._mail: Frame | None = None
+        self._mail_lock = threading.Condition()
+        self._commands: deque[TrackerCommand] = deque()
+        self._redetect_left = 0
+        self._frames_seen = 0
+        self._bad_last: dict[str, float] = {}
+        self._worker: threading.Thread | None = None
+        self._track_pub = svc.publisher(keys.track2d(self.camera))
+        self._ack_pub = svc.publisher(keys.lockstep_ack(self.consumer)) if self.lockstep else None
+        self._token = None
+        self._proc_ms: deque[float] = deque(maxlen=100)
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        if self.lockstep:
+            self._token = self.svc.session.liveliness().declare_token(keys.lockstep_consumer(self.consumer))
+        self.svc.subscribe(keys.tracker_command(self.camera), TrackerCommand, self._on_command)
+        self._worker = threading.Thread(target=self._work, name=f"tracker-{self.camera}", daemon=True)
+        self._worker.start()
+        self.source.start(self._on_frame)
+
+    def close(self) -> None:
+        self.source.stop()
+        with self._mail_lock:
+            self._mail_lock.notify_all()
+        if self._worker is not None:
+            self._worker.join(timeout=5.0)
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:  # session already closing
+                pass
+            self._token = None
+
+    # ------------------------------------------------------------------ inputs (any thread)
+    def _on_frame(self, frame: Frame) -> None:
+        with self._mail_lock:
+            if self._mail is not None:
+                self.svc.counters["frames_dropped"] += 1
+                if self.lockstep:  # the clock still waits for this frame's acknowledgement
+                    self._ack(self._mail.seq)
+            self._mail = frame
+            self._mail_lock.notify()
+
+    def _on_command(self, cmd: TrackerCommand, _key: str) -> None:
+        if cmd.camera != self.camera:
+            self.svc.counters["commands_wrong_camera"] += 1
+            return
+        self._commands.append(cmd)
+
+    # ------------------------------------------------------------------ worker
+    def _work(self) -> None:
+        stop = self.svc.stop
+        while not stop.is_set():
+            with self._mail_lock:
+                if self._mail is None:
+                    self._mail_lock.wait(timeout=0.1)
+                frame, self._mail = self._mail, None
+            if frame is None:
+                if self.source.finished:
+                    err = getattr(self.source, "error", None)
+                    self.svc.event("source_end", err or "the frame source delivered its last frame",
+                                   camera=self.camera)
+                    stop.set()
+                continue
+            try:
+                self.process(frame)
+            except Exception as exc:  # keep serving: one bad frame must not end the tracker
+                self.svc.counters["frame_errors"] += 1
+                self._rate_limited_event("fault", f"frame {frame.seq}: {type(exc).__name__}: {exc}")
+            finally:
+                if self.lockstep:
+                    self._ack(frame.seq)
+
+    def _ack(self, seq: int) -> None:
+        self._ack_pub.put(LockstepAck(consumer=self.consumer, seq=int(seq)))
+
+    def _rate_limited_event(self, kind: str, reason: str, **fields: Any) -> None:
+        now = time.monotonic()
+        if now - self._bad_last.get(kind + reason[:40], -1e9) >= 1.0:
+            self._bad_last[kind + reason[:40]] = now
+            self.svc.event(kind, reason, camera=self.camera, **fields)
+
+    def _check(self, frame: Frame) -> str | None:
+        w, h = self.expected
+        if frame.pixel_format not in self.p.pixel_formats:
+            return (f"pixel format {frame.pixel_format!r} not accepted "
+                    f"(services[{self.svc.name}].params.pixel_formats = {list(self.p.pixel_formats)})")
+        if (frame.width, frame.height) != (w, h):
+            return f"frame size {frame.width}x{frame.height}, expected {w}x{h}"
+        return None
+
+    def _colour(self, frame: Frame) -> np.ndarray:
+        img = frame.image()
+        if frame.pixel_format == "gray8":
+            return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+        return img if img.flags.c_contiguous else np.ascontiguousarray(img)
+
+    def _apply_commands(self, image: np.ndarray, t: float) -> None:
+        while self._commands:
+            cmd = self._commands.popleft()
+            self.svc.counters["commands"] += 1
+            if cmd.action == "start":
+                self.tracker.start()
+                self.svc.event("command", cmd.reason or "tracking started", camera=self.camera)
+            elif cmd.action == "stop":
+                self.tracker.stop()
+                self.svc.event("command", cmd.reason or "tracking stopped", camera=self.camera)
+            elif cmd.action == "redetect":
+                self._redetect_left = self.p.redetect_frames
+            elif cmd.action == "init":
+                if cmd.x is None or cmd.y is None or cmd.h is None or not cmd.h > 0:
+                    self.svc.counters["commands_bad"] += 1
+                    self.svc.event("bad_command", f"init needs x, y and h > 0, got x={cmd.x} y={cmd.y} h={cmd.h}",
+                                   camera=self.camera)
+                    continue
+                self.tracker.init(np.array([cmd.x, cmd.y, cmd.h, cmd.theta or 0.0]), t)
+                self._redetect_left = 0
+                self.svc.event("reinit", cmd.reason or "init command", camera=self.camera,
+                               data={"x": cmd.x, "y": cmd.y, "h": cmd.h})
+
+    def _detect(self, image: np.ndarray, frame: Frame, t: float, why: str) -> bool:
+        code = cv2.COLOR_BGR2GRAY if frame.pixel_format == "bgr8" else cv2.COLOR_RGB2GRAY
+        gray = image[..., 0] if frame.pixel_format == "gray8" else cv2.cvtColor(image, code)
+        poses = self.faces.poses(gray, hint=self.tracker.pose)
+        self.svc.counters["face_detections"] += 1
+        if not poses:
+            return False
+        self.tracker.init_from_faces(poses, t, hint=self.tracker.pose)
+        if not self.tracker.running:
+            self.tracker.start()
+        p = poses[0]
+        self.svc.event("reinit", f"face re-detection ({why})", camera=self.camera,
+                       data={"x": float(p[0]), "y": float(p[1]), "h": float(p[2]), "faces": len(poses)})
+        return True
+
+    def process(self, frame: Frame) -> Track2D | None:
+        """Track one frame and publish its Track2D (None when the frame was rejected)."""
+        self.svc.counters["frames"] += 1
+        bad = self._check(frame)
+        if bad is not None:
+            self.svc.counters["bad_frames"] += 1
+            self._rate_limited_event("bad_frame", f"frame {frame.seq} dropped: {bad}",
+                                     data={"seq": frame.seq, "width": frame.width, "height": frame.height,
+                                           "pixel_format": frame.pixel_format})
+            return None
+        t0 = time.perf_counter()
+        image = self._colour(frame)
+        t = float(frame.sim_time)
+        if self._init_pose is not None:
+            ip = list(self._init_pose) + [0.0] * (4 - len(self._init_pose))
+            self.tracker.init(np.array(ip, float), t)
+            self._init_pose = None
+        self._apply_commands(image, t)
+        self._frames_seen += 1
+        if self._redetect_left > 0:
+            self._redetect_left -= 1
+            if self._detect(image, frame, t, "command"):
+                self._redetect_left = 0
+            elif self._redetect_left == 0:
+                self.svc.event("redetect_failed", f"no frontal face in {self.p.redetect_frames} frames",
+                               camera=self.camera)
+        elif (self.p.auto_redetect and self.tracker.running
+              and self.tracker.status in ("initializing", "lost")
+              and self._frames_seen % self.p.redetect_every == 0):
+            self._detect(image, frame, t, "auto, " + self.tracker.status)
+        est = self.tracker.step(image, t)
+        vel = est.velocity
+        track = Track2D(camera=self.camera, frame_seq=frame.seq, sim_time=frame.sim_time,
+                        wall_time=frame.wall_time, x=float(est.pose[0]), y=float(est.pose[1]),
+                        h=float(est.pose[2]), theta=float(est.pose[3]),
+                        covariance=[float(v) for v in est.covariance.ravel()],
+                        likelihood=float(est.likelihood), status=est.status, width=frame.width,
+                        height=frame.height, iterations=est.iterations, vx=float(vel[0]), vy=float(vel[1]))
+        self._track_pub.put(track)
+        self.svc.counters["tracks"] += 1
+        self._proc_ms.append((time.perf_counter() - t0) * 1e3)
+        self.svc.gauges["likelihood"] = float(est.likelihood)
+        self.svc.gauges["process_ms_median"] = float(np.median(self._proc_ms))
+        return track
+
+
+def main(cfg: ServiceConfig) -> None:
+    params = validate(Params, cfg.params, f"services[{cfg.name}].params")
+    with Service(cfg) as svc:
+        app = TrackerApp(svc, params)
+        app.start()
+        try:
+            svc.run()
+        finally:
+            app.close()
+
+
+if __name__ == "__main__":
+    run_main(KIND, main)

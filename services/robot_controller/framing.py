@@ -1,0 +1,396 @@
+"""The ROI framing law: 2D track + active scene → X, Y, pan, tilt, zoom and focus commands.
+
+Paper Sec. III-F (Fig. 7): "generate the relative motion parameters ... using 2D pose information
+from the local tracker and convert it to 3D motion commands in the manipulator space", with the
+region of interest (ROI) and the balance speeds ("an absolute percentage ranging from
+[−100 %; 0 %; 100 %] of the maximum values ... The effective speed is then proportional to the
+calculated distance"), in normal mode (X/Y linear and pan/tilt together) or hold-angle mode (phase 1
+pan/tilt only; phase 2 linear X/Y to hold a predefined camera viewing angle). The paper gives no
+equations; what follows is ours and is written by hand because no library does it.
+
+Per axis, with the reference point p = (x/W, y/H) extrapolated to ``now`` (latency compensation,
+issue 6 §1: p += v·(now − stamp), at most ``max_extrapolation_s``):
+
+    e      = signed distance from p to the ROI rectangle along that image axis (0 inside)
+    speed  = balance/100 · axis_max · clip(e / saturation_distance, −1, 1)
+
+Deadband with hysteresis (no hunting): an idle axis starts only when p leaves the ROI; a moving
+axis aims at the ROI shrunk by ``hysteresis`` of its half-size per side and stops (exactly zero)
+once p is inside that inner rectangle. Horizontal error drives pan and X/Y (trucking sideways
+along the camera's floor-projected right axis, split into world X and Y, each within its balance
+speed); vertical error drives tilt.
+
+Conventions (departures the paper leaves open):
+- X, Y: camera pivot velocity in the **world** floor plane, m/s. The pivot is the flange, which
+  on the RX-160L lies on the head's pan axis, so pan and tilt do not move it.
+- pan: rate about world +z (counter-clockwise from above positive), tilt: rate about the camera's
+  horizontal axis (positive looks up), both rad/s.
+- balance sign: the magnitude limits the axis; a negative X or Y balance reverses that
+  translation (counter-trucking while pan frames). A reversed pan or tilt could never frame, so
+  pan and tilt use the magnitude only.
+- viewing angle (hold-angle mode): the pan of the optical axis in the FreeD convention
+  (0 = looking along world +Y, positive clockwise seen from above, degrees), so a scene's
+  ``viewing_angle_deg`` reads like the studio's FreeD pan. Phase 2 trucks the camera sideways
+  (perpendicular to its line of sight) with a pan feed-forward v/D that keeps the presenter where
+  he is in the image, until the viewing angle is restored.
+- zoom: holds the presenter height h (shoulder line to top of head) at the scene's target
+  fraction of the image height: d/dt log tan(hfov/2) = gain · log((h/H) / target), rate-limited,
+  with a deadband; zooming in waits while the presenter is outside the ROI (zooming in would push
+  an off-centre presenter further out).
+- focus: distance camera → presenter from the overhead 3D position when given, else from h and the
+  presenter's known head-and-shoulders height: D = f·h_m / h_px.
+
+Then :class:`MotionMapper` turns the axis speeds into joint velocities through the pivot's
+Jacobian (damped least squares, robot_sim.kinematics.camera_twist_to_joint_velocity), holding the
+pivot height and a level horizon; for the RX-160L the arm joints are weighted so pan and tilt come
+from the head.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from robot_sim import kinematics as K
+
+__all__ = [
+    "FramingError", "TrackSample", "SceneFraming", "FramingParams", "AxisSpeeds", "FramingOutput",
+    "FramingLaw", "ZoomFocusLaw", "ZoomFocusOutput", "MotionMapper", "freed_pan_deg",
+]
+
+ControlMode = Literal["normal", "hold_angle"]
+
+
+class FramingError(ValueError):
+    """Bad input to the framing law (a scene or a track that cannot be used)."""
+
+
+@dataclass(frozen=True)
+class TrackSample:
+    """The 2D track the law needs (from a ``schemas.Track2D``): pixels, px/s, seconds."""
+
+    x: float
+    y: float
+    h: float
+    vx: float
+    vy: float
+    stamp: float  # time of the frame the track belongs to (same clock as ``now``)
+    width: int
+    height: int
+    tracking: bool = True
+
+    @classmethod
+    def from_msg(cls, msg) -> "TrackSample":
+        """From a ``middleware.schemas.Track2D`` (duck-typed: the law does not import schemas)."""
+        return cls(x=msg.x, y=msg.y, h=msg.h, vx=msg.vx, vy=msg.vy, stamp=msg.sim_time,
+                   width=msg.width, height=msg.height, tracking=msg.status == "tracking")
+
+
+@dataclass(frozen=True)
+class SceneFraming:
+    """One camera's part of the active scene (``schemas.CameraScene``)."""
+
+    roi: tuple[float, float, float, float]  # x0, y0, x1, y1, normalized, x right, y down
+    target_height: float  # h / image height
+    control_mode: ControlMode = "normal"
+    viewing_angle_deg: float | None = None  # FreeD pan convention, see module docstring
+    balance: dict[str, float] = field(default_factory=lambda: {"x": 50.0, "y": 50.0, "pan": 50.0, "tilt": 50.0})
+    focus_mode: Literal["auto", "fixed"] = "auto"
+    focus_m: float | None = None
+
+    def __post_init__(self):
+        x0, y0, x1, y1 = self.roi
+        if not (0.0 <= x0 < x1 <= 1.0 and 0.0 <= y0 < y1 <= 1.0):
+            raise FramingError(f"roi {list(self.roi)}: need 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1")
+        if not 0.0 < self.target_height <= 1.0:
+            raise FramingError(f"target_height {self.target_height}: need 0 < target <= 1")
+        for k in ("x", "y", "pan", "tilt"):
+            b = self.balance.get(k)
+            if b is None or not -100.0 <= b <= 100.0:
+                raise FramingError(f"balance.{k} = {b!r}: need a percentage in -100..100")
+        if self.focus_mode == "fixed" and self.focus_m is None:
+            raise FramingError("focus_mode 'fixed' needs focus_m")
+
+    @classmethod
+    def from_msg(cls, cs) -> "SceneFraming":
+        """From a ``middleware.schemas.CameraScene``."""
+        return cls(roi=tuple(cs.roi), target_height=cs.target_height, control_mode=cs.control_mode,
+                   viewing_angle_deg=cs.viewing_angle_deg, balance=dict(cs.balance),
+                   focus_mode=cs.focus_mode, focus_m=cs.focus_m)
+
+
+@dataclass(frozen=True)
+class FramingParams:
+    """Axis maxima (100 % balance) and the law's gains; every figure is our choice."""
+
+    x_max_mps: float = 0.5
+    y_max_mps: float = 0.5
+    pan_max_rad_s: float = math.radians(30.0)
+    tilt_max_rad_s: float = math.radians(20.0)
+    saturation_distance: float = 0.12  # ROI distance (normalized) at which an axis reaches its balance speed
+    hysteresis: float = 0.3  # a moving axis stops this far (fraction of the ROI half-size) inside the ROI
+    max_extrapolation_s: float = 0.3  # latency compensation never extrapolates further
+    angle_start_deg: float = 2.0  # hold-angle phase 2 starts beyond this viewing-angle error
+    angle_stop_deg: float = 0.5  # ... and ends within this one
+    angle_saturation_deg: float = 10.0  # viewing-angle error at which phase 2 trucks at full balance speed
+
+
+@dataclass(frozen=True)
+class AxisSpeeds:
+    """X, Y (world floor plane, m/s), pan (about world z, rad/s), tilt (about the camera's horizontal axis, rad/s)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    pan: float = 0.0
+    tilt: float = 0.0
+
+    def is_zero(self) -> bool:
+        return self.x == 0.0 and self.y == 0.0 and self.pan == 0.0 and self.tilt == 0.0
+
+
+@dataclass(frozen=True)
+class FramingOutput:
+    axes: AxisSpeeds
+    phase: str  # idle | framing | pan_tilt | restore_angle | no_track
+    framing_error: float  # distance from the reference point to the ROI, image-width units (0 inside)
+    point: tuple[float, float]  # extrapolated reference point, normalized
+    inside_roi: bool
+    viewing_angle_error_deg: float = 0.0
+
+
+def freed_pan_deg(direction_world: np.ndarray) -> float:
+    """Pan of a world direction in the FreeD convention (0 = +Y, clockwise from above positive)."""
+    d = np.asarray(direction_world, float)
+    return math.degrees(math.atan2(d[0], d[1]))
+
+
+def _wrap_deg(a: float) -> float:
+    return (a + 180.0) % 360.0 - 180.0
+
+
+class _AxisDeadband:
+    """Hysteresis for one image axis: idle until outside [lo, hi]; moving until inside the inner band."""
+
+    def __init__(self):
+        self.moving = False
+
+    def error(self, p: float, lo: float, hi: float, hysteresis: float) -> float:
+        if not self.moving:
+            e = p - min(max(p, lo), hi)
+            if e != 0.0:
+                self.moving = True
+            else:
+                return 0.0
+        margin = hysteresis * (hi - lo) / 2.0
+        ilo, ihi = lo + margin, hi - margin
+        e = p - min(max(p, ilo), ihi)
+        if e == 0.0:
+            self.moving = False
+        return e
+
+
+class FramingLaw:
+    """Stateful framing law of one robot camera (hysteresis and hold-angle phase live here).
+
+    ``update`` is called every control cycle with the newest track; ``now`` is the control clock
+    (sim time in lockstep), the track's ``stamp`` the time of its frame.
+    """
+
+    def __init__(self, params: FramingParams = FramingParams()):
+        self.p = params
+        self.scene: SceneFraming | None = None
+        self._h = _AxisDeadband()
+        self._v = _AxisDeadband()
+        self._restoring = False
+
+    def set_scene(self, scene: SceneFraming) -> None:
+        """A new scene is on air: its ROI, balance and mode apply from the next update."""
+        self.scene = scene
+        self._h, self._v = _AxisDeadband(), _AxisDeadband()
+        self._restoring = False
+
+    def predict_point(self, track: TrackSample, now: float) -> tuple[float, float]:
+        """Reference point extrapolated from the frame time to ``now`` (normalized)."""
+        lag = min(max(now - track.stamp, 0.0), self.p.max_extrapolation_s)
+        return (track.x + track.vx * lag) / track.width, (track.y + track.vy * lag) / track.height
+
+    def _speed(self, e: float, balance_pct: float, axis_max: float) -> float:
+        return abs(balance_pct) / 100.0 * axis_max * float(np.clip(e / self.p.saturation_distance, -1.0, 1.0))
+
+    def _truck(self, speed_frac: float, right_floor: np.ndarray, scene: SceneFraming) -> tuple[float, float]:
+        """Sideways pivot velocity (world X, Y) for a signed fraction −1..1 of the balance-limited speed."""
+        bx, by = scene.balance["x"] / 100.0, scene.balance["y"] / 100.0
+        rx, ry = float(right_floor[0]), float(right_floor[1])
+        caps = []
+        if abs(rx) > 1e-6:
+            caps.append(abs(bx) * self.p.x_max_mps / abs(rx))
+        if abs(ry) > 1e-6:
+            caps.append(abs(by) * self.p.y_max_mps / abs(ry))
+        v = speed_frac * (min(caps) if caps else 0.0)
+        return math.copysign(1.0, bx) * v * rx if bx else 0.0, math.copysign(1.0, by) * v * ry if by else 0.0
+
+    def update(self, track: TrackSample | None, T_world_cam: np.ndarray, now: float,
+               presenter_world: np.ndarray | None = None) -> FramingOutput:
+        """Axis speeds for this cycle.
+
+        ``T_world_cam``: the camera's ``camera_optical`` pose in the world now. ``presenter_world``:
+        the overhead tracker's 3D position (optional; hold-angle mode uses its distance).
+        """
+        if self.scene is None:
+            raise FramingError("no scene set: call set_scene() before update()")
+        if track is None or not track.tracking:
+            return FramingOutput(AxisSpeeds(), "no_track", 0.0, (float("nan"), float("nan")), False)
+        if track.width <= 0 or track.height <= 0 or not all(map(math.isfinite, (track.x, track.y, track.vx, track.vy))):
+            raise FramingError(f"track with unusable values: {track}")
+        s, p = self.scene, self.p
+        u, v = self.predict_point(track, now)
+        x0, y0, x1, y1 = s.roi
+        outer_x = u - min(max(u, x0), x1)
+        outer_y = v - min(max(v, y0), y1)
+        inside = outer_x == 0.0 and outer_y == 0.0
+        framing_error = math.hypot(outer_x, outer_y * track.height / track.width)
+        ex = self._h.error(u, x0, x1, p.hysteresis)
+        ey = self._v.error(v, y0, y1, p.hysteresis)
+
+        R = np.asarray(T_world_cam, float)[:3, :3]
+        right = R[:, 0].copy()
+        right[2] = 0.0
+        nr = np.linalg.norm(right)
+        right = right / nr if nr > 1e-9 else np.zeros(3)
+        pan = -self._speed(ex, s.balance["pan"], p.pan_max_rad_s)  # presenter right of the ROI → turn right
+        tilt = -self._speed(ey, s.balance["tilt"], p.tilt_max_rad_s)  # presenter below → tilt down
+
+        if s.control_mode == "normal":
+            frac = float(np.clip(ex / p.saturation_distance, -1.0, 1.0))  # truck right moves him left
+            vx, vy = self._truck(frac, right, s)
+            phase = "framing" if (ex or ey) else "idle"
+            return FramingOutput(AxisSpeeds(vx, vy, pan, tilt), phase, framing_error, (u, v), inside)
+
+        # hold-angle mode
+        target = s.viewing_angle_deg
+        angle_err = 0.0 if target is None else _wrap_deg(freed_pan_deg(R[:, 2]) - target)
+        if ex or ey:  # phase 1: pan/tilt only until the presenter is back in the ROI
+            self._restoring = False
+            return FramingOutput(AxisSpeeds(0.0, 0.0, pan, tilt), "pan_tilt", framing_error, (u, v), inside, angle_err)
+        if target is None:
+            return FramingOutput(AxisSpeeds(), "idle", framing_error, (u, v), inside, 0.0)
+        if not self._restoring and abs(angle_err) > p.angle_start_deg:
+            self._restoring = True
+        if self._restoring and abs(angle_err) < p.angle_stop_deg:
+            self._restoring = False
+        if not self._restoring:
+            return FramingOutput(AxisSpeeds(), "idle", framing_error, (u, v), inside, angle_err)
+        # phase 2: panned too far clockwise (angle_err > 0) → truck left, and vice versa
+        frac = -float(np.clip(angle_err / p.angle_saturation_deg, -1.0, 1.0))
+        vx, vy = self._truck(frac, right, s)
+        cam = np.asarray(T_world_cam, float)[:3, 3]
+        if presenter_world is not None:
+            dist = float(np.linalg.norm((np.asarray(presenter_world, float) - cam)[:2]))
+        else:
+            dist = 3.0  # no 3D: a typical studio distance; the ROI law on pan corrects the rest
+        v_right = vx * right[0] + vy * right[1]
+        pan_ff = v_right / max(dist, 0.5)  # trucking right at v turns the line of sight left by v/D
+        return FramingOutput(AxisSpeeds(vx, vy, pan_ff, 0.0), "restore_angle", framing_error, (u, v), inside, angle_err)
+
+
+@dataclass(frozen=True)
+class ZoomFocusOutput:
+    hfov_deg: float  # zoom command for the next cycle
+    zoom_rate: float  # d/dt log tan(hfov/2), 1/s (positive = zooming out)
+    focus_m: float
+    height_error: float  # (h/H) / target − 1
+
+
+class ZoomFocusLaw:
+    """Zoom holds h at the scene's target fraction; focus follows the presenter distance."""
+
+    def __init__(self, hfov_range_deg: tuple[float, float] = (8.0, 60.0),
+                 focus_range_m: tuple[float, float] = (0.5, 20.0), *, gain: float = 1.2,
+                 max_rate: float = 0.6, start_tolerance: float = 0.06, stop_tolerance: float = 0.02,
+                 head_shoulder_m: float = 0.27):
+        if not 0 < hfov_range_deg[0] < hfov_range_deg[1] < 170:
+            raise FramingError(f"hfov_range_deg {hfov_range_deg}: need 0 < min < max < 170")
+        self.hfov_range = hfov_range_deg
+        self.focus_range = focus_range_m
+        self.gain, self.max_rate = gain, max_rate
+        self.start_tol, self.stop_tol = math.log1p(start_tolerance), math.log1p(stop_tolerance)
+        self.head_shoulder_m = head_shoulder_m
+        self._zooming = False
+
+    def reset(self) -> None:
+        self._zooming = False
+
+    def update(self, track: TrackSample | None, scene: SceneFraming, hfov_deg: float, dt: float,
+               camera_world: np.ndarray | None = None, presenter_world: np.ndarray | None = None,
+               presenter_inside_roi: bool = True, focus_now_m: float | None = None) -> ZoomFocusOutput:
+        """Zoom and focus for the next ``dt`` seconds."""
+        if track is None or not track.tracking or track.h <= 0:
+            return ZoomFocusOutput(hfov_deg, 0.0, focus_now_m if focus_now_m is not None else self.focus_range[1], 0.0)
+        ratio = (track.h / track.height) / scene.target_height
+        e = math.log(ratio)
+        if not self._zooming and abs(e) > self.start_tol:
+            self._zooming = True
+        if self._zooming and abs(e) < self.stop_tol:
+            self._zooming = False
+        rate = float(np.clip(self.gain * e, -self.max_rate, self.max_rate)) if self._zooming else 0.0
+        if rate < 0 and not presenter_inside_roi:
+            rate = 0.0
+        t = math.tan(math.radians(hfov_deg) / 2.0) * math.exp(rate * dt)
+        hfov = float(np.clip(math.degrees(2.0 * math.atan(t)), *self.hfov_range))
+        if scene.focus_mode == "fixed":
+            focus = float(scene.focus_m)
+        elif presenter_world is not None and camera_world is not None:
+            focus = float(np.linalg.norm(np.asarray(presenter_world, float) - np.asarray(camera_world, float)))
+        else:
+            fy = (track.width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)  # fx = fy, square pixels
+            focus = fy * self.head_shoulder_m / track.h
+        focus = float(np.clip(focus, *self.focus_range))
+        return ZoomFocusOutput(hfov, rate, focus, ratio - 1.0)
+
+
+class MotionMapper:
+    """Axis speeds → joint velocities of one robot, through the pivot frame's Jacobian.
+
+    Holds the pivot height at ``z_ref`` and the horizon level (small proportional corrections),
+    caps every joint at ``speed_fraction`` of its maximum (so an e-stop brake at max acceleration
+    ends within 100 ms; see safety.py). Accelerations and jerks are left to trajectory.py.
+    """
+
+    def __init__(self, robot: K.RobotModel, base_T: np.ndarray, *, pivot: str = "flange",
+                 joint_weights: np.ndarray | None = None, speed_fraction: float = 0.3,
+                 height_gain: float = 2.0, roll_gain: float = 2.0):
+        self.m = robot
+        self.base_T = np.asarray(base_T, float)
+        self.R_bw = self.base_T[:3, :3].T
+        self.pivot = pivot
+        if joint_weights is None:
+            # RX-160L: the arm is 20× dearer than the head, so pan and tilt come from the head
+            joint_weights = np.array([20, 20, 20, 1, 1, 1.0]) if robot.name == "RX160L" else np.ones(robot.dof)
+        self.joint_weights = np.asarray(joint_weights, float)
+        if not 0.0 < speed_fraction <= 1.0:
+            raise FramingError(f"speed_fraction {speed_fraction}: need 0 < fraction <= 1")
+        self.speed_fraction, self.height_gain, self.roll_gain = speed_fraction, height_gain, roll_gain
+        # same accelerations, capped speeds: the DLS scaling then keeps every joint under the cap
+        self._capped = replace(robot, max_speed=robot.max_speed * speed_fraction)
+
+    def twist(self, q: np.ndarray, axes: AxisSpeeds, z_ref: float | None) -> np.ndarray:
+        """The pivot twist [v; ω] in the robot base frame for these axis speeds."""
+        frames = K.fk(self.m, q)
+        Tw_pivot = self.base_T @ frames[self.pivot]
+        Tw_cam = self.base_T @ frames["camera_optical"]
+        R = Tw_cam[:3, :3]
+        vz = 0.0 if z_ref is None else self.height_gain * (z_ref - Tw_pivot[2, 3])
+        v_w = np.array([axes.x, axes.y, vz])
+        x_cam, y_cam, z_cam = R[:, 0], R[:, 1], R[:, 2]
+        # roll about the lens axis moves x by φ·y: φ = −k (x·ẑ)/(y·ẑ) drives x·ẑ → 0 (y·ẑ < 0 when upright)
+        roll = -self.roll_gain * x_cam[2] / min(y_cam[2], -0.2)
+        w_w = axes.pan * np.array([0.0, 0.0, 1.0]) + axes.tilt * x_cam + roll * z_cam
+        return np.concatenate([self.R_bw @ v_w, self.R_bw @ w_w])
+
+    def joint_velocity(self, q: np.ndarray, axes: AxisSpeeds, z_ref: float | None = None) -> tuple[np.ndarray, float]:
+        """(dq rad/s, fraction of the requested motion delivered): the target for the trajectory."""
+        tw = self.twist(q, axes, z_ref)
+        return K.camera_twist_to_joint_velocity(
+            self._capped, q, tw, frame=self.pivot, joint_weights=self.joint_weights)

@@ -1,0 +1,212 @@
+"""The run-down: a show as an ordered list of scenes (paper Sec. III-F, last paragraph).
+
+"Production is done on a scene-by-scene basis, with respect to the run-down ... different scenes
+require the moderator to appear in different regions, and with different zoom and focus
+settings." A scene therefore carries, per robot camera, the region of interest (ROI) where the
+presenter is held, the presenter's target height (which sets the zoom), the focus mode, the
+control mode of Sec. III-F (normal | hold-angle with its viewing angle) and the balance speeds
+for X, Y, pan and tilt as signed percentages of the maximum (−100 … 100 %, Sec. III-F).
+
+Departures from the paper, which gives no data model: the scene also has a duration (timed
+auto-advance, as newsroom running orders have) or waits for a manual cue, and a transition time
+the controllers use for the move. Zoom is not stored as a field of view but as the presenter
+height fraction, so the same scene frames a near and a far presenter alike.
+
+Pure module: pydantic models, YAML/JSON import and export, validation errors with key paths
+(``scenes[2].cameras.cam1.roi: ...``). No I/O except parsing text handed in.
+"""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from middleware import schemas
+from middleware.config import ConfigError, format_validation_error
+
+__all__ = [
+    "RundownError", "Balance", "CameraSettings", "Scene", "Rundown", "ID_PATTERN",
+    "parse_rundown", "rundown_from_text", "load_rundown_file", "to_dict", "to_json", "to_yaml",
+    "check_cameras", "field_errors",
+]
+
+ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
+_ID_RE = re.compile(ID_PATTERN)
+MAX_TEXT_BYTES = 1_000_000  # an imported run-down file; a real show is a few kB
+MAX_SCENES = 500
+
+
+class RundownError(ConfigError):
+    """A run-down that cannot be used. ``errors`` lists (key path, message) pairs."""
+
+    def __init__(self, message: str, errors: list[tuple[str, str]] | None = None):
+        super().__init__(message)
+        self.errors = errors or [("", message)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+Percent = Field(50.0, ge=-100.0, le=100.0)
+
+
+class Balance(_Strict):
+    """Balance speeds (Sec. III-F): signed percentage of the maximum speed per axis."""
+
+    x: float = Percent
+    y: float = Percent
+    pan: float = Percent
+    tilt: float = Percent
+
+
+class CameraSettings(_Strict):
+    """One robot camera's part of a scene; field names match :class:`schemas.CameraScene`."""
+
+    roi: tuple[float, float, float, float] = Field(
+        description="x0, y0, x1, y1 in normalized image coordinates (0..1, x right, y down)")
+    target_height: float = Field(
+        gt=0.0, le=1.0, description="presenter height h (shoulder line to top of head) / image height")
+    focus_mode: Literal["auto", "fixed"] = "auto"
+    focus_m: float | None = Field(None, gt=0.0, le=1000.0)
+    control_mode: Literal["normal", "hold_angle"] = "normal"
+    viewing_angle_deg: float | None = Field(None, ge=-180.0, le=180.0)
+    balance: Balance = Balance()
+
+    @field_validator("roi")
+    @classmethod
+    def _roi(cls, v: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+        x0, y0, x1, y1 = v
+        if not (0.0 <= x0 < x1 <= 1.0 and 0.0 <= y0 < y1 <= 1.0):
+            raise ValueError(f"need 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1, got {list(v)}")
+        if x1 - x0 < 0.01 or y1 - y0 < 0.01:
+            raise ValueError(f"ROI {list(v)} is smaller than 1 % of the image in width or height")
+        return v
+
+    @model_validator(mode="after")
+    def _modes(self) -> "CameraSettings":
+        if self.focus_mode == "fixed" and self.focus_m is None:
+            raise ValueError("focus_mode 'fixed' needs focus_m (metres)")
+        if self.control_mode == "hold_angle" and self.viewing_angle_deg is None:
+            raise ValueError("control_mode 'hold_angle' needs viewing_angle_deg")
+        return self
+
+    def to_msg(self) -> schemas.CameraScene:
+        return schemas.CameraScene(
+            roi=list(self.roi), target_height=self.target_height, focus_mode=self.focus_mode,
+            focus_m=self.focus_m, control_mode=self.control_mode,
+            viewing_angle_deg=self.viewing_angle_deg, balance=self.balance.model_dump())
+
+
+class Scene(_Strict):
+    id: str = Field(pattern=ID_PATTERN)
+    name: str = Field("", max_length=200)
+    cameras: dict[str, CameraSettings] = Field(description="camera id -> settings; at least one")
+    duration_s: float | None = Field(
+        None, gt=0.0, le=86400.0, description="auto-advance after this long on air; null = wait for a manual cue")
+    transition_s: float = Field(2.0, ge=0.0, le=60.0, description="time the robots take for the move")
+
+    @field_validator("cameras")
+    @classmethod
+    def _cameras(cls, v: dict[str, CameraSettings]) -> dict[str, CameraSettings]:
+        if not v:
+            raise ValueError("a scene needs settings for at least one camera")
+        for cam in v:
+            if not _ID_RE.match(cam):
+                raise ValueError(f"camera id {cam!r} must match {ID_PATTERN}")
+        return v
+
+    @property
+    def manual_cue(self) -> bool:
+        return self.duration_s is None
+
+
+class Rundown(_Strict):
+    id: str = Field(pattern=ID_PATTERN)
+    name: str = Field("", max_length=200)
+    description: str = Field("", max_length=2000)
+    loop: bool = Field(False, description="auto-advance from the last scene wraps to the first")
+    scenes: list[Scene] = Field(min_length=1, max_length=MAX_SCENES)
+
+    @field_validator("scenes")
+    @classmethod
+    def _unique(cls, v: list[Scene]) -> list[Scene]:
+        seen: set[str] = set()
+        for s in v:
+            if s.id in seen:
+                raise ValueError(f"duplicate scene id {s.id!r}")
+            seen.add(s.id)
+        return v
+
+    def index_of(self, scene_id: str) -> int | None:
+        for i, s in enumerate(self.scenes):
+            if s.id == scene_id:
+                return i
+        return None
+
+    def cameras(self) -> list[str]:
+        return sorted({c for s in self.scenes for c in s.cameras})
+
+
+def field_errors(exc: ValidationError) -> list[tuple[str, str]]:
+    """(key path, message) per problem, paths like ``scenes[1].cameras.cam2.roi``."""
+    out = []
+    for err in exc.errors():
+        path = ""
+        for p in err["loc"]:
+            path += f"[{p}]" if isinstance(p, int) else (f".{p}" if path else str(p))
+        out.append((path, err["msg"]))
+    return out
+
+
+def parse_rundown(data: Any, source: str = "run-down") -> Rundown:
+    """Validate a decoded run-down; raise RundownError naming each bad key path."""
+    try:
+        return Rundown.model_validate(data)
+    except ValidationError as exc:
+        raise RundownError(format_validation_error(exc, source), field_errors(exc)) from None
+
+
+def rundown_from_text(text: str | bytes, fmt: Literal["yaml", "json"] = "yaml",
+                      source: str = "run-down") -> Rundown:
+    """Import a run-down from YAML or JSON text (JSON is YAML too, but its errors read better)."""
+    if len(text) > MAX_TEXT_BYTES:
+        raise RundownError(f"{source}: {len(text)} bytes is larger than {MAX_TEXT_BYTES}")
+    try:
+        data = json.loads(text) if fmt == "json" else yaml.safe_load(text)
+    except (ValueError, yaml.YAMLError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise RundownError(f"{source} is not valid {fmt.upper()}: {exc}") from None
+    return parse_rundown(data, source)
+
+
+def load_rundown_file(path: str | Path) -> Rundown:
+    p = Path(path)
+    if not p.is_file():
+        raise RundownError(f"run-down file {p} does not exist")
+    fmt: Literal["yaml", "json"] = "json" if p.suffix.lower() == ".json" else "yaml"
+    return rundown_from_text(p.read_bytes(), fmt, str(p))
+
+
+def to_dict(rd: Rundown) -> dict[str, Any]:
+    return rd.model_dump(mode="json", exclude_none=True)
+
+
+def to_json(rd: Rundown) -> str:
+    return json.dumps(to_dict(rd), indent=2)
+
+
+def to_yaml(rd: Rundown) -> str:
+    return yaml.safe_dump(to_dict(rd), sort_keys=False, default_flow_style=None, allow_unicode=True)
+
+
+def check_cameras(rd: Rundown, known: set[str] | list[str]) -> None:
+    """Refuse scenes that name cameras the studio does not have (key path in the error)."""
+    known = set(known)
+    errors = [(f"scenes[{i}].cameras.{cam}", f"no camera {cam!r} in the studio (known: {', '.join(sorted(known))})")
+              for i, s in enumerate(rd.scenes) for cam in s.cameras if cam not in known]
+    if errors:
+        raise RundownError("invalid run-down: " + "; ".join(f"{p}: {m}" for p, m in errors), errors)

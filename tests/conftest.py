@@ -1,0 +1,106 @@
+"""Shared fixtures: free loopback ports, a real Zenoh router, client sessions, process cleanup."""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def zenoh_endpoint() -> str:
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+@pytest.fixture
+def router(zenoh_endpoint):
+    """A real embedded studio router on a free loopback port; yields its endpoint."""
+    from middleware.session import open_router
+
+    r = open_router([zenoh_endpoint])
+    yield zenoh_endpoint
+    r.close()
+
+
+@pytest.fixture
+def client_factory(router):
+    """Open client sessions to the test router; all are closed at teardown."""
+    from middleware.session import open_session
+
+    opened = []
+
+    def make():
+        s = open_session(connect=[router], mode="client")
+        opened.append(s)
+        return s
+
+    yield make
+    for s in opened:
+        if not s.is_closed():
+            s.close()
+
+
+@pytest.fixture
+def studio_cfg():
+    from middleware.config import load_studio
+
+    return load_studio()
+
+
+def wait_for(pred, timeout: float = 5.0, period: float = 0.02):
+    """Poll ``pred`` until truthy or ``timeout``; return its last value."""
+    deadline = time.monotonic() + timeout
+    val = pred()
+    while not val and time.monotonic() < deadline:
+        time.sleep(period)
+        val = pred()
+    return val
+
+
+class ProcessGroup:
+    """Real OS processes in their own process groups, killed at teardown even when a test fails."""
+
+    def __init__(self) -> None:
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, argv: list[str], **kw) -> subprocess.Popen:
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **kw.pop("env", {}))
+        p = subprocess.Popen(argv, start_new_session=True, env=env, cwd=kw.pop("cwd", REPO),
+                             stdout=kw.pop("stdout", subprocess.PIPE), stderr=subprocess.STDOUT, **kw)
+        self.procs.append(p)
+        return p
+
+    def kill_all(self) -> None:
+        for p in self.procs:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                pass
+
+
+@pytest.fixture
+def processes():
+    group = ProcessGroup()
+    yield group
+    group.kill_all()
+
+
+PYTHON = sys.executable
