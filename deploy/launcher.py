@@ -70,6 +70,16 @@ class Child:
     readers: list[threading.Thread] = field(default_factory=list)
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: get SIGTERM if the launcher dies, even by SIGKILL (Linux)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
 def _pump(stream, name: str, width: int) -> None:
     for raw in iter(stream.readline, b""):
         line = raw.decode(errors="replace").rstrip("\n")
@@ -122,7 +132,8 @@ class Launcher:
 
     def _spawn(self, c: Child) -> None:
         c.proc = subprocess.Popen(c.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL, start_new_session=True, env=self.env)
+                                  stdin=subprocess.DEVNULL, start_new_session=True, env=self.env,
+                                  preexec_fn=_die_with_parent)
         c.started = time.monotonic()
         t = threading.Thread(target=_pump, args=(c.proc.stdout, c.name, self.width), daemon=True)
         t.start()

@@ -85,6 +85,14 @@ class ProcessGroup:
         return p
 
     def kill_all(self) -> None:
+        from tests.psutil_free import descendants
+
+        for p in self.procs:  # services run in process groups of their own: kill every descendant
+            for pid in descendants(p.pid):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
         for p in self.procs:
             try:
                 os.killpg(p.pid, signal.SIGKILL)

@@ -1,0 +1,68 @@
+"""System test: `studio up` a small config with two dummy services as real processes; kill -9 one,
+see it restarted with a restart Event; stop everything and find no process left."""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from middleware import keys, schemas
+from middleware.session import open_session
+from tests.conftest import PYTHON, REPO, free_port, wait_for
+from tests.psutil_free import descendants, pid_alive
+
+pytestmark = pytest.mark.system
+
+
+def _config(tmp_path, port):
+    text = (REPO / "tests" / "data" / "two_dummies.yaml").read_text().replace("17555", str(port))
+    p = tmp_path / "studio.yaml"
+    p.write_text(text)
+    return p
+
+
+def _alive(session):
+    return sorted(keys.last_segment(r.ok.key_expr) for r in session.liveliness().get(keys.ALIVE_ALL, timeout=1.0)
+                  if r.ok is not None)
+
+
+def test_up_restart_and_clean_stop(tmp_path, processes):
+    port = free_port()
+    cfg = _config(tmp_path, port)
+    up = processes.start([PYTHON, "-m", "deploy.cli", "up", "--config", str(cfg)])
+    s = None
+    try:
+        time.sleep(0.5)
+        s = open_session(connect=[f"tcp/127.0.0.1:{port}"], mode="client")
+        assert wait_for(lambda: {"dummy_a", "dummy_b"} <= set(_alive(s)), 10), _alive(s)
+        events = []
+        s.declare_subscriber(keys.EVENTS, lambda smp: events.append(
+            schemas.decode(schemas.Event, smp.payload.to_bytes())))
+        children = descendants(up.pid)
+        victim = next(p for p, cmd in children.items() if "dummy_a" in cmd)
+        os.kill(victim, signal.SIGKILL)
+        assert wait_for(lambda: any(e.kind == "restart" and "dummy_a" in e.reason for e in events), 10), events
+        assert any(e.kind == "fault" and "dummy_a" in e.reason for e in events)
+        assert wait_for(lambda: any("dummy_a" in c for p, c in descendants(up.pid).items() if p != victim), 5)
+        assert wait_for(lambda: "dummy_a" in _alive(s), 10)
+        all_pids = set(descendants(up.pid))
+    finally:
+        if s is not None:
+            s.close()
+    t0 = time.monotonic()
+    up.send_signal(signal.SIGINT)
+    up.wait(10)
+    assert time.monotonic() - t0 < 5.0
+    assert up.returncode == 0
+    assert wait_for(lambda: not any(pid_alive(p) for p in all_pids), 2), "a service process was left behind"
+
+
+def test_bad_config_names_key_path(tmp_path, processes):
+    p = tmp_path / "bad.yaml"
+    p.write_text((REPO / "tests" / "data" / "two_dummies.yaml").read_text().replace("model: RX90", "model: RX99"))
+    proc = processes.start([PYTHON, "-m", "deploy.cli", "up", "--config", str(p)])
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert b"robots[0].model" in out
