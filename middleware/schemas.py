@@ -38,7 +38,14 @@ class _Msg(msgspec.Struct, frozen=True, tag_field="t", kw_only=True):
 
 
 M = TypeVar("M", bound=_Msg)
-_encoder = msgspec.json.Encoder()
+def _enc_hook(obj: object) -> object:
+    """numpy scalars and arrays go out as plain JSON numbers and lists."""
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    raise NotImplementedError(f"cannot encode {type(obj).__name__}")
+
+
+_encoder = msgspec.json.Encoder(enc_hook=_enc_hook)
 _decoders: dict[type, msgspec.json.Decoder] = {}
 
 
