@@ -123,6 +123,38 @@ def cmd_up(args) -> int:
         return 2
 
 
+def cmd_run(args) -> int:
+    """Run one configured service in the foreground (what systemd units call)."""
+    from deploy import launcher
+
+    try:
+        studio = load_studio(args.config)
+        entry = studio.service(args.name)
+        module = launcher.module_for(entry.kind)
+    except (ConfigError, KeyError) as exc:
+        print(f"studio run: {exc}", file=sys.stderr)
+        return 2
+    argv = [sys.executable, "-m", module, "--name", args.name]
+    if args.config:
+        argv += ["--config", args.config]
+    for ep in args.connect or []:
+        argv += ["--connect", ep]
+    os.execv(sys.executable, argv)
+    return 0  # not reached
+
+
+def cmd_router(args) -> int:
+    """The studio router and config queryable alone (no service): the hub of a multi-host studio."""
+    from deploy import launcher
+
+    try:
+        studio = load_studio(args.config)
+    except ConfigError as exc:
+        print(f"studio router: {exc}", file=sys.stderr)
+        return 2
+    return launcher.up(studio, str(args.config or DEFAULT_STUDIO), only=[], connect=None)
+
+
 def cmd_bench(args, rest: list[str]) -> int:
     name = args.name.replace("-", "_")
     return _delegate(f"bench.{name}:main", rest)
@@ -145,6 +177,14 @@ def main(argv: list[str] | None = None) -> int:
         q = sub.add_parser(name, help=f"{name} of the running studio")
         q.add_argument("--connect", action="append", metavar="ENDPOINT")
         q.set_defaults(fn=fn)
+    r = sub.add_parser("run", help="run one configured service in the foreground (systemd)")
+    r.add_argument("name")
+    r.add_argument("--config")
+    r.add_argument("--connect", action="append", metavar="ENDPOINT")
+    r.set_defaults(fn=cmd_run)
+    rt = sub.add_parser("router", help="run only the studio router and config queryable")
+    rt.add_argument("--config")
+    rt.set_defaults(fn=cmd_router)
     b = sub.add_parser("bench", help="run a benchmark: " + ", ".join(BENCHES))
     b.add_argument("name", choices=BENCHES)
     for name in DELEGATED:
@@ -156,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unrecognized arguments: {' '.join(rest)}")
     if args.cmd == "up":
         return cmd_up(args)
+    if args.cmd in ("run", "router"):
+        return args.fn(args)
     return args.fn(args)
 
 

@@ -95,8 +95,8 @@ class Launcher:
         self.config_path = config_path
         self.connect = connect or []
         self.endpoints = self.connect or list(studio.router_listen)
-        entries = [s for s in studio.services if not only or s.name in only]
-        unknown = set(only or []) - {s.name for s in studio.services}
+        entries = [s for s in studio.services if only is None or s.name in only]
+        unknown = set(only or []) - {s.name for s in studio.services}  # only=[]: router alone
         if unknown:
             raise ConfigError(f"--only: no service named {sorted(unknown)} in the studio config")
         self.children: list[Child] = []
