@@ -267,6 +267,9 @@ class RobotCommand(_Msg, frozen=True):
     focus_m: float | None = None
     source_frame_seq: int = -1
     source_frame_wall: float = 0.0
+    # Lockstep: the controller's 4 ms cycles for the next frame interval, applied one per tick.
+    q_seq: list[list[float]] | None = None
+    dt: float = 0.004
 
 
 class ControlCommand(_Msg, frozen=True):

@@ -37,6 +37,7 @@ log = logging.getLogger("studio.handover")
 class HandoverParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     retry_s: float = Field(0.4, gt=0, le=10)  # between two re-initialization attempts of one camera
+    redetect_retry_s: float = Field(2.0, gt=0, le=60)  # between two face re-detection requests
     overhead_max_age_s: float = Field(0.5, gt=0)
     robot_state_max_age_s: float = Field(0.5, gt=0)
     margin_px: float = Field(20.0, ge=0)  # presenter must be this far inside the image to init
@@ -69,6 +70,7 @@ class CameraHandover:
     since: float = field(default_factory=time.time)
     lost_at: float | None = None
     last_attempt: float = 0.0
+    last_redetect: float = -1e9
     last_event: str = ""
     last_track: schemas.Track2D | None = None
 
@@ -149,6 +151,9 @@ class Handover:
             ov, ov_age, ov_lost = self.overhead, now_m - self.overhead_wall, self.overhead_lost
         rs = self.robot_states.get(cam.robot)
         if ov is None or ov_lost or ov_age > self.p.overhead_max_age_s:
+            if now_m - cam.last_redetect < self.p.redetect_retry_s:
+                return  # face detection is running in the tracker: give it time
+            cam.last_redetect = now_m
             why = "overhead tracker lost" if ov is not None and ov_lost else "no fresh overhead estimate"
             self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
                 camera=cam.camera, action="redetect", reason=f"{why}: face re-detection"))
@@ -179,7 +184,7 @@ class Handover:
         if changed:
             cam.state = state
             cam.since = time.time()
-        if kind and (changed or kind in ("handover", "reinit", "search")):
+        if kind and (changed or reason != cam.last_event):
             cam.last_event = reason
             self.svc.event(kind, reason, camera=cam.camera, robot=cam.robot, latency_ms=latency_ms)
         if changed:

@@ -1,0 +1,501 @@
+"""Robot camera controller service (paper Sec. III-F; issue 6): one process per robot.
+
+Wraps the pure modules (framing law, zoom/focus law, motion mapper, safety supervisor, keep-out
+guard, ruckig trajectory, FreeD) with Zenoh I/O:
+
+- in: ``Track2D`` of its camera, ``Track3D`` (presenter position: keep-out zone, focus, hold-angle
+  distance), ``RobotState`` (measured joints), ``ActiveScene`` and ``RoiOverride`` (what to frame),
+  ``ControlCommand`` (e-stop, reset, mode, jog, look_at);
+- out: ``RobotCommand`` into the robot's low-level interface, ``ControllerState`` (mode, e-stop,
+  watchdog, settle state of the scene on air — the run-down's acknowledgement), ``CameraPose`` and
+  FreeD D1 packets over UDP at the frame rate, ``Event`` for every safety transition.
+
+Clocks. The control cycle is 4 ms of the robot's clock (sim time in the simulator: the tracks carry
+their frame's sim time, so latency compensation and the watchdog compare like with like).
+
+- real time: a 250 Hz loop; each cycle sends one position setpoint (the paper: "the robot
+  controller send commands to the robot with a cycle time of 4msec").
+- lockstep: the controller is a lockstep consumer. For frame k it waits for its camera's Track2D of
+  frame k (at most ``track_wait_s`` of wall time, so a dead tracker cannot stall the studio — the
+  watchdog then holds the robot), runs the ten 4 ms cycles of the next frame interval and sends
+  them as one ``RobotCommand.q_seq`` that the simulator applies one per tick; then it acknowledges
+  frame k. The cycle code is the same in both modes.
+
+Departure from the paper: the paper requests tracker data every 100 ms; here every track is used
+as it arrives (25 Hz), which is what brings the reaction delay under the issue's 80 ms.
+"""
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import socket
+import threading
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from middleware import keys, schemas
+from middleware.config import Robot, StudioConfig, validate
+from middleware.service import Service, ServiceConfig, run_main
+from robot_sim import kinematics as K
+
+from . import framing, freed, safety, trajectory
+
+log = logging.getLogger("studio.controller")
+
+CYCLE_S = trajectory.CYCLE_S
+
+
+class ControllerParams(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    robot: str
+    keepout_radius_m: float = Field(1.0, ge=0, le=5)
+    watchdog_timeout_s: float = Field(0.3, gt=0, le=5)
+    jog_timeout_s: float = Field(0.3, gt=0, le=5)
+    settle_timeout_s: float = Field(6.0, gt=0, le=60)
+    settle_hold_s: float = Field(0.2, ge=0, le=5)  # inside the ROI and h within ±10 % this long = settled
+    presenter_max_age_s: float = Field(1.0, gt=0)
+    lockstep: bool | None = None  # default: studio.sim.lockstep
+    track_wait_s: float = Field(1.0, gt=0, le=10)
+    look_at_timeout_s: float = Field(5.0, gt=0, le=30)
+    freed: bool = True
+    speed_fraction: float = Field(safety.AUTO_SPEED_FRACTION, gt=0, le=1)
+
+
+@dataclass
+class LookAt:
+    q: np.ndarray
+    deadline: float
+    target: np.ndarray
+
+
+class RobotController:
+    """One robot's controller state; ``cycle(now)`` is one 4 ms control cycle (no I/O, no clock)."""
+
+    def __init__(self, studio: StudioConfig, robot: Robot, params: ControllerParams):
+        self.robot_cfg = robot
+        self.params = params
+        self.camera = robot.camera.id
+        self.m = K.model(robot.model)
+        self.base_T = K.base_transform(robot.base.xyz, robot.base.yaw_deg)
+        self.law = framing.FramingLaw()
+        self.zf = framing.ZoomFocusLaw(robot.camera.hfov_range_deg, robot.camera.focus_range_m)
+        self.mapper = framing.MotionMapper(self.m, self.base_T, speed_fraction=params.speed_fraction)
+        self.guard = safety.MotionGuard(self.m, self.base_T, keepout_radius_m=params.keepout_radius_m)
+        self.sup = safety.Supervisor(params.watchdog_timeout_s, params.jog_timeout_s)
+        self.traj = trajectory.JointTrajectory(self.m)
+        self.initialized = False
+        self.track: framing.TrackSample | None = None
+        self.presenter: np.ndarray | None = None
+        self.presenter_stamp = -math.inf
+        self.scene: framing.SceneFraming | None = None
+        self.scene_msg: schemas.CameraScene | None = None
+        self.scene_id = ""
+        self.take_id = -1
+        self.roi_override: tuple[float, float, float, float] | None = None
+        self.settle = "idle"
+        self.settle_since = 0.0
+        self.settle_ok_since: float | None = None
+        self.hfov = float(np.mean(robot.camera.hfov_range_deg))
+        self.focus = 3.0
+        self.z_ref: float | None = None
+        self.look: LookAt | None = None
+        self.last_out: framing.FramingOutput | None = None
+        self.height_error = 0.0
+        self.phase = "idle"
+        self.watchdog = "holding"
+        self._rates: collections.deque[tuple[float, tuple[float, float]]] = collections.deque(maxlen=128)
+        self.pending_events: list[tuple[str, str]] = []
+
+    # -- inputs ---------------------------------------------------------------
+    def on_robot_state(self, s: schemas.RobotState) -> None:
+        if not self.initialized:
+            self.traj.reset(np.asarray(s.q, float))
+            self.hfov, self.focus = s.zoom_hfov_deg, s.focus_m
+            self.z_ref = float((self.base_T @ K.fk(self.m, self.traj.q)["flange"])[2, 3])
+            self.initialized = True
+
+    def on_track(self, t: schemas.Track2D) -> None:
+        self.sup.on_track(t.sim_time, t.status == "tracking")
+        self.track = framing.TrackSample.from_msg(t)
+
+    def on_track3d(self, t: schemas.Track3D) -> None:
+        if t.status == "tracking":
+            self.presenter = np.array([t.x, t.y, t.z])
+            self.presenter_stamp = t.sim_time
+
+    def on_scene(self, a: schemas.ActiveScene, now: float) -> bool:
+        """A scene on air; True when it is a new take for this camera."""
+        cs = a.cameras.get(self.camera)
+        if cs is None or a.take_id == self.take_id:
+            return False
+        self.scene_msg, self.scene_id, self.take_id = cs, a.scene_id, a.take_id
+        self.roi_override = None
+        self._apply_scene(now)
+        return True
+
+    def on_roi(self, r: schemas.RoiOverride, now: float) -> None:
+        self.roi_override = None if r.roi is None else tuple(r.roi)  # type: ignore[assignment]
+        if self.scene_msg is not None:
+            self._apply_scene(now)
+
+    def _apply_scene(self, now: float) -> None:
+        assert self.scene_msg is not None
+        scene = framing.SceneFraming.from_msg(self.scene_msg)
+        if self.roi_override is not None:
+            scene = replace(scene, roi=self.roi_override)
+        self.scene = scene
+        self.law.set_scene(scene)
+        self.zf.reset()
+        self.settle, self.settle_since, self.settle_ok_since = "switching", now, None
+
+    def on_control(self, c: schemas.ControlCommand, now: float) -> None:
+        """Operator or handover command; raises safety.SafetyError / KinematicsError when unusable."""
+        if c.action == "look_at":
+            if c.target is None or len(c.target) != 3:
+                raise safety.SafetyError("look_at needs a target [x, y, z] in the world")
+            self._plan_look_at(np.asarray(c.target, float), now)
+            return
+        if c.action == "jog" and c.jog:
+            self.look = None
+        self.sup.on_control(now, c.action, mode=c.mode, jog=c.jog, reason=c.reason)
+        if c.action in ("estop", "reset"):
+            self.look = None
+
+    def _plan_look_at(self, target_world: np.ndarray, now: float) -> None:
+        if self.sup.estop.active:
+            raise safety.SafetyError("look_at refused: e-stop is latched")
+        Rbw = self.base_T[:3, :3].T
+        target_base = Rbw @ (target_world - self.base_T[:3, 3])
+        cam_base = K.fk(self.m, self.traj.q)["camera_optical"][:3, 3]
+        axis = target_base - cam_base
+        goal = K.CameraTarget(axis=axis / np.linalg.norm(axis), level=True)
+        res = K.ik_camera(self.m, goal, self.traj.q, weights=self.mapper.joint_weights)
+        if res.angle_error > math.radians(2.0):
+            raise safety.SafetyError(f"look_at ({target_world.round(2).tolist()}) is out of reach "
+                                     f"(best {math.degrees(res.angle_error):.1f}° off)")
+        ko, ws = self.guard.check(res.q, None if self.presenter is None else self.presenter[:2])
+        if ko < 0 or ws < 0:
+            raise safety.SafetyError("look_at refused: the pose would enter the keep-out zone or leave the workspace")
+        self.look = LookAt(res.q, now + self.params.look_at_timeout_s, target_world)
+        self.pending_events.append(("look_at", f"turning to look at {target_world.round(2).tolist()}"))
+
+    # -- one control cycle ---------------------------------------------------------
+    def _presenter_fresh(self, now: float) -> np.ndarray | None:
+        if self.presenter is not None and now - self.presenter_stamp <= self.params.presenter_max_age_s:
+            return self.presenter
+        return None
+
+    def _rates_at(self, stamp: float) -> tuple[float, float] | None:
+        best = None
+        for t, r in reversed(self._rates):
+            best = r
+            if t <= stamp:
+                break
+        return best
+
+    def cycle(self, now: float) -> trajectory.JointSetpoint:
+        d = self.sup.decide(now)
+        self.pending_events.extend(d.events)
+        self.watchdog = d.watchdog
+        presenter = self._presenter_fresh(now)
+        presenter_xy = None if presenter is None else presenter[:2]
+        T_cam = self.base_T @ K.fk(self.m, self.traj.q)["camera_optical"]
+        out = None
+        jog_lens = None
+        if d.motion == "brake":
+            sp, self.phase = self.traj.step_brake(), "estop"
+        elif self.look is not None and d.motion != "jog":
+            sp = self.traj.step_position(self.look.q)
+            self.phase = "look_at"
+            if sp.finished or now > self.look.deadline:
+                self.pending_events.append(("look_at", "done" if sp.finished else "timed out"))
+                self.look = None
+                self.z_ref = float((self.base_T @ K.fk(self.m, self.traj.q)["flange"])[2, 3])
+        elif d.motion == "stop" or (d.motion == "auto" and self.scene is None):
+            sp = self.traj.step_stop()
+            self.phase = "holding" if d.motion == "stop" else "idle"
+        else:
+            if d.motion == "auto":
+                out = self.law.update(self.track, T_cam, now, self.hfov, presenter,
+                                      self._rates_at(self.track.stamp) if self.track else None)
+                axes, self.phase = out.axes, out.phase
+            else:
+                p = self.law.p
+                j = d.jog
+                axes = framing.AxisSpeeds(j["x"] * p.x_max_mps, j["y"] * p.y_max_mps,
+                                          j["pan"] * p.pan_max_rad_s, j["tilt"] * p.tilt_max_rad_s)
+                jog_lens = (j["zoom"], j["focus"])
+                self.phase = "jog"
+            dq, _ = self.mapper.joint_velocity(self.traj.q, axes, self.z_ref)
+            g = self.guard.filter(self.traj.q, dq, presenter_xy)
+            if g.reason and g.scale < 1.0:
+                self.pending_events.append(("keepout", f"{g.reason}: motion scaled to {g.scale:.2f}"))
+            sp = self.traj.step_velocity(g.dq)
+        self._rates.append((now, self.mapper.camera_rates(sp.q, sp.dq)))
+        self._lens(now, T_cam, presenter, out, jog_lens, d.motion)
+        self._settle(now, out)
+        self.last_out = out
+        return sp
+
+    def _lens(self, now, T_cam, presenter, out, jog_lens, motion) -> None:
+        lo, hi = self.robot_cfg.camera.hfov_range_deg
+        if jog_lens is not None:
+            zoom, focus = jog_lens
+            t = math.tan(math.radians(self.hfov) / 2) * math.exp(0.5 * zoom * CYCLE_S)
+            self.hfov = float(np.clip(math.degrees(2 * math.atan(t)), lo, hi))
+            flo, fhi = self.robot_cfg.camera.focus_range_m
+            self.focus = float(np.clip(self.focus + 2.0 * focus * CYCLE_S, flo, fhi))
+            return
+        if motion != "auto" or self.scene is None or out is None:
+            return
+        zo = self.zf.update(self.track, self.scene, self.hfov, CYCLE_S, T_cam[:3, 3], presenter,
+                            out.inside_roi, self.focus)
+        self.hfov, self.focus, self.height_error = zo.hfov_deg, zo.focus_m, zo.height_error
+
+    def _settle(self, now: float, out: framing.FramingOutput | None) -> None:
+        if self.settle != "switching":
+            return
+        ok = out is not None and out.inside_roi and abs(self.height_error) <= 0.10 and self.phase != "no_track"
+        if ok:
+            self.settle_ok_since = now if self.settle_ok_since is None else self.settle_ok_since
+            if now - self.settle_ok_since >= self.params.settle_hold_s:
+                self.settle = "settled"
+                self.pending_events.append(("settle", f"{self.camera} settled on scene {self.scene_id} "
+                                            f"after {now - self.settle_since:.2f} s"))
+        else:
+            self.settle_ok_since = None
+        if self.settle == "switching" and now - self.settle_since > self.params.settle_timeout_s:
+            self.settle = "failed"
+            self.pending_events.append(("settle_failed", f"{self.camera} did not settle on scene "
+                                        f"{self.scene_id} within {self.params.settle_timeout_s:.1f} s"))
+
+    def state_msg(self, now_sim: float) -> schemas.ControllerState:
+        return schemas.ControllerState(
+            robot=self.robot_cfg.id, camera=self.camera, wall_time=time.time(), sim_time=now_sim,
+            mode=self.sup.mode, estop=self.sup.estop.active, watchdog=self.watchdog, phase=self.phase,
+            scene_id=self.scene_id, settle=self.settle,  # type: ignore[arg-type]
+            framing_error=self.last_out.framing_error if self.last_out else 0.0,
+            height_error=self.height_error)
+
+    def camera_T(self) -> np.ndarray:
+        return self.base_T @ K.fk(self.m, self.traj.q)["camera_optical"]
+
+
+class ControllerService:
+    """Zenoh I/O and clocking around :class:`RobotController`."""
+
+    def __init__(self, svc: Service, params: ControllerParams):
+        self.svc = svc
+        self.p = params
+        studio = svc.studio
+        self.robot = studio.robot(params.robot)
+        self.ctl = RobotController(studio, self.robot, params)
+        self.lockstep = studio.sim.lockstep if params.lockstep is None else params.lockstep
+        self.fps = self.robot.camera.fps
+        self.lock = threading.RLock()
+        self.cmd_pub = svc.publisher(keys.robot_command(self.robot.id))
+        self.state_pub = svc.publisher(keys.controller_state(self.robot.id))
+        self.pose_pub = svc.publisher(keys.camera_pose(self.robot.id))
+        self.seq = 0
+        self.sim_now = 0.0  # robot clock (sim time) estimate
+        self.sim_wall = time.monotonic()
+        self.last_frame_pub = -math.inf
+        self.last_state_pub = -math.inf
+        self.frame_tracks: dict[int, schemas.Track2D] = {}
+        self.track_cv = threading.Condition(self.lock)
+        self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM) if params.freed else None
+        self.freed_dest = [(h, int(p)) for h, _, p in (d.rpartition(":") for d in self.robot.camera.freed.destinations)]
+        svc.subscribe(keys.robot_state(self.robot.id), schemas.RobotState, self._on_state)
+        svc.subscribe(keys.track2d(self.ctl.camera), schemas.Track2D, self._on_track)
+        svc.subscribe(keys.TRACK3D, schemas.Track3D, lambda m, k: self._locked(self.ctl.on_track3d, m))
+        svc.subscribe(keys.ACTIVE_SCENE, schemas.ActiveScene, self._on_scene)
+        svc.subscribe(keys.roi_override(self.ctl.camera), schemas.RoiOverride,
+                      lambda m, k: self._locked(self.ctl.on_roi, m, self.sim_now))
+        svc.subscribe(keys.controller_command(self.robot.id), schemas.ControlCommand, self._on_control)
+        if self.lockstep:
+            svc.declare_token(keys.lockstep_consumer(svc.name))
+        # late joiner: the scene already on air
+        for a in svc.query(keys.ACTIVE_SCENE, schemas.ActiveScene, timeout=1.0):
+            self._on_scene(a, keys.ACTIVE_SCENE)
+
+    def _locked(self, fn, *args):
+        with self.lock:
+            return fn(*args)
+
+    # -- callbacks (Zenoh threads) -------------------------------------------------
+    def _on_state(self, s: schemas.RobotState, _key: str) -> None:
+        with self.lock:
+            self.ctl.on_robot_state(s)
+            if s.sim_time >= self.sim_now:
+                self.sim_now, self.sim_wall = s.sim_time, time.monotonic()
+
+    def _on_track(self, t: schemas.Track2D, _key: str) -> None:
+        with self.track_cv:
+            self.ctl.on_track(t)
+            self.frame_tracks[t.frame_seq] = t
+            if len(self.frame_tracks) > 64:
+                for k in sorted(self.frame_tracks)[:-32]:
+                    del self.frame_tracks[k]
+            self.track_cv.notify_all()
+
+    def _on_scene(self, a: schemas.ActiveScene, _key: str) -> None:
+        with self.lock:
+            if self.ctl.on_scene(a, self.sim_now):
+                log.info("%s: scene %s (take %d) on air", self.robot.id, a.scene_id, a.take_id)
+        self._publish_state(force=True)
+
+    def _on_control(self, c: schemas.ControlCommand, _key: str) -> None:
+        if c.robot != self.robot.id:
+            self.svc.counters["control_wrong_robot"] += 1
+            return
+        with self.lock:
+            try:
+                self.ctl.on_control(c, self.sim_now)
+            except (safety.SafetyError, K.KinematicsError) as exc:
+                self.svc.event("refused", f"{c.action}: {exc}", robot=self.robot.id)
+                return
+            if c.action == "estop":
+                # brake at once, not at the next cycle: the e-stop must act within 100 ms
+                self.svc.counters["estops"] += 1
+        self._flush_events()
+        self._publish_state(force=True)
+
+    # -- outputs -------------------------------------------------------------------
+    def _flush_events(self) -> None:
+        with self.lock:
+            evs, self.ctl.pending_events = self.ctl.pending_events, []
+        for kind, reason in evs:
+            self.svc.event(kind, reason, robot=self.robot.id, camera=self.ctl.camera, sim_time=self.sim_now)
+
+    def _publish_state(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self.last_state_pub < 0.1:
+            return
+        self.last_state_pub = now
+        with self.lock:
+            msg = self.ctl.state_msg(self.sim_now)
+        self.state_pub.put(msg)
+
+    def _publish_pose(self, sim_time: float) -> None:
+        with self.lock:
+            T = self.ctl.camera_T()
+            hfov, focus = self.ctl.hfov, self.ctl.focus
+        fp = freed.pose_from_camera(self.robot.camera.freed.camera_id, T, hfov, focus)
+        self.pose_pub.put(schemas.CameraPose(
+            robot=self.robot.id, camera_id=fp.camera_id, wall_time=time.time(), sim_time=sim_time,
+            pan_deg=fp.pan_deg, tilt_deg=fp.tilt_deg, roll_deg=fp.roll_deg, x_m=fp.x_m, y_m=fp.y_m,
+            z_m=fp.z_m, zoom_hfov_deg=hfov, focus_m=focus))
+        if self.udp is not None:
+            try:
+                packet = freed.encode_d1(fp)
+            except freed.FreeDError as exc:  # a pose outside the 24-bit ranges: count, never crash
+                self.svc.counters["freed_unencodable"] += 1
+                self.svc._log_limited("freed", "FreeD: %s", exc)
+                return
+            for dest in self.freed_dest:
+                try:
+                    self.udp.sendto(packet, dest)
+                except OSError:
+                    self.svc.counters["freed_send_errors"] += 1
+
+    def _command(self, q_seq: list[np.ndarray], dq_last: np.ndarray, sim_time: float,
+                 track: schemas.Track2D | None) -> None:
+        self.seq += 1
+        with self.lock:
+            hfov, focus = self.ctl.hfov, self.ctl.focus
+        self.cmd_pub.put(schemas.RobotCommand(
+            robot=self.robot.id, seq=self.seq, wall_time=time.time(), sim_time=sim_time, mode="position",
+            q=q_seq[-1].tolist(), qd=dq_last.tolist(), zoom_hfov_deg=hfov, focus_m=focus,
+            source_frame_seq=track.frame_seq if track else -1,
+            source_frame_wall=track.wall_time if track else 0.0,
+            q_seq=[q.tolist() for q in q_seq] if len(q_seq) > 1 else None, dt=CYCLE_S))
+
+    # -- clocks --------------------------------------------------------------------
+    def run_realtime(self) -> None:
+        next_t = time.monotonic()
+        while not self.svc.stop.is_set():
+            with self.lock:
+                ready = self.ctl.initialized
+                now = self.sim_now + (time.monotonic() - self.sim_wall)
+                if ready:
+                    sp = self.ctl.cycle(now)
+                    track = None
+            if ready:
+                self._command([sp.q], sp.dq, now, track)
+                if now - self.last_frame_pub >= 1.0 / self.fps:
+                    self.last_frame_pub = now
+                    self._publish_pose(now)
+                self._flush_events()
+                self._publish_state()
+            next_t += CYCLE_S
+            delay = next_t - time.monotonic()
+            if delay < -0.1:
+                self.svc.counters["cycles_late"] += 1
+                next_t = time.monotonic()
+            elif delay > 0:
+                time.sleep(delay)
+
+    def run_lockstep(self) -> None:
+        """Per frame: wait for this frame's track, run the next interval's 4 ms cycles, ack."""
+        ack_pub = self.svc.publisher(keys.lockstep_ack(self.svc.name))
+        n_cycles = int(round(1.0 / self.fps / CYCLE_S))
+        last_frame = -1
+        while not self.svc.stop.is_set():
+            with self.track_cv:
+                k = int(math.floor(self.sim_now * self.fps + 1e-6))
+                ready = self.ctl.initialized and k > last_frame
+                if not ready:
+                    self.track_cv.wait(0.01)
+                    continue
+                deadline = time.monotonic() + self.p.track_wait_s
+                while k not in self.frame_tracks and not self.svc.stop.is_set():
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        self.svc.counters["frames_without_track"] += 1
+                        break
+                    self.track_cv.wait(min(left, 0.05))
+                track = self.frame_tracks.get(k)
+                t0 = k / self.fps
+                q_seq, sp = [], None
+                for i in range(n_cycles):
+                    sp = self.ctl.cycle(t0 + i * CYCLE_S)
+                    q_seq.append(sp.q)
+            assert sp is not None
+            self._command(q_seq, sp.dq, t0, track)
+            self._publish_pose(t0)
+            self._flush_events()
+            self._publish_state(force=True)
+            ack_pub.put(schemas.LockstepAck(consumer=self.svc.name, seq=k))
+            last_frame = k
+
+    def close(self) -> None:
+        if self.udp is not None:
+            self.udp.close()
+
+
+def main(cfg: ServiceConfig) -> None:
+    params = validate(ControllerParams, cfg.params, f"services[{cfg.name}].params")
+    try:
+        cfg.studio.robot(params.robot)
+    except KeyError as exc:
+        from middleware.config import ConfigError
+
+        raise ConfigError(f"services[{cfg.name}].params.robot: {exc.args[0]}") from None
+    with Service(cfg) as svc:
+        cs = ControllerService(svc, params)
+        try:
+            worker = threading.Thread(target=cs.run_lockstep if cs.lockstep else cs.run_realtime,
+                                      name="control-loop", daemon=True)
+            worker.start()
+            svc.run()
+            worker.join(1.0)
+        finally:
+            cs.close()
+
+
+if __name__ == "__main__":
+    run_main("robot_controller", main)
