@@ -117,7 +117,8 @@ def cmd_up(args) -> int:
         print(f"studio up: {exc}", file=sys.stderr)
         return 2
     try:
-        return launcher.up(studio, str(args.config or DEFAULT_STUDIO), args.only, args.connect)
+        return launcher.up(studio, str(args.config or DEFAULT_STUDIO), args.only, args.connect,
+                           status_period_s=args.status_every)
     except ConfigError as exc:
         print(f"studio up: {exc}", file=sys.stderr)
         return 2
@@ -173,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", nargs="+", metavar="NAME", help="start only these services")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="join another host's router (e.g. tcp/10.0.0.1:7447) instead of running one")
+    p.add_argument("--status-every", type=float, default=5.0, metavar="S",
+                   help="print a status line per camera every S seconds (0: never)")
     for name, fn in (("status", cmd_status), ("devices", cmd_devices)):
         q = sub.add_parser(name, help=f"{name} of the running studio")
         q.add_argument("--connect", action="append", metavar="ENDPOINT")

@@ -88,10 +88,40 @@ def _pump(stream, name: str, width: int) -> None:
     stream.close()
 
 
+class StatusBoard:
+    """A one-line status per camera every few seconds, for whoever watches the console."""
+
+    def __init__(self, svc: Service, studio: StudioConfig) -> None:
+        self.studio = studio
+        self.tracks = svc.latest(keys.TRACK2D_ALL, schemas.Track2D)
+        self.cams = svc.latest(keys.CAMERA_STATE_ALL, schemas.CameraState)
+        self.ctls = svc.latest(keys.CONTROLLER_STATE_ALL, schemas.ControllerState)
+        self.scene = svc.latest(keys.ACTIVE_SCENE, schemas.ActiveScene)
+
+    def lines(self) -> list[str]:
+        a = self.scene.get()
+        out = [f"on air: {a.scene_id} ({a.scene_name})" if a else "on air: nothing yet"]
+        for r in self.studio.robots:
+            cam = r.camera.id
+            t = self.tracks.get(keys.track2d(cam))
+            cs = self.cams.get(keys.camera_state(cam))
+            c = self.ctls.get(keys.controller_state(r.id))
+            track = (f"{t.status:<12} x {t.x:5.0f} y {t.y:5.0f} h {t.h:4.0f} L {t.likelihood:.2f}"
+                     if t else "no track yet")
+            handover = cs.state if cs else "-"
+            ctl = (f"{c.mode}/{c.phase}{' E-STOP' if c.estop else ''} settle {c.settle}" if c else "no controller")
+            out.append(f"{cam} on {r.id:<8} | {track} | handover {handover:<14} | {ctl}")
+        return out
+
+
 class Launcher:
     def __init__(self, studio: StudioConfig, config_path: str, only: list[str] | None = None,
-                 connect: list[str] | None = None, env: dict[str, str] | None = None) -> None:
+                 connect: list[str] | None = None, env: dict[str, str] | None = None,
+                 status_period_s: float = 0.0) -> None:
         self.studio = studio
+        self.status_period_s = status_period_s
+        self.board: StatusBoard | None = None
+        self._next_status = 0.0
         self.config_path = config_path
         self.connect = connect or []
         self.endpoints = self.connect or list(studio.router_listen)
@@ -127,6 +157,9 @@ class Launcher:
         self.svc = Service(cfg, session=self.router, install_signals=False)
         payload = self.studio.model_dump_json().encode()
         self.svc.queryable(keys.config("studio"), lambda _k, _p: payload)
+        if self.status_period_s > 0:
+            self.board = StatusBoard(self.svc, self.studio)
+            self._next_status = time.monotonic() + self.status_period_s
         for c in self.children:
             self._spawn(c)
 
@@ -164,11 +197,20 @@ class Launcher:
                            data={"service": c.name, "exit_code": rc})
             c.backoff = min(c.backoff * 2, BACKOFF_MAX_S)
 
+    def print_status(self) -> None:
+        if self.board is None or time.monotonic() < self._next_status:
+            return
+        self._next_status = time.monotonic() + self.status_period_s
+        for line in self.board.lines():
+            sys.stdout.write(f"{'status':<{self.width}} | {line}\n")
+        sys.stdout.flush()
+
     def run(self) -> None:
         self.start()
         try:
             while not self.stop.wait(0.1):
                 self.supervise_once()
+                self.print_status()
         finally:
             self.shutdown()
 
@@ -201,8 +243,9 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
         pass
 
 
-def up(studio: StudioConfig, config_path: str, only: list[str] | None, connect: list[str] | None) -> int:
-    launcher = Launcher(studio, config_path, only, connect)
+def up(studio: StudioConfig, config_path: str, only: list[str] | None, connect: list[str] | None,
+       status_period_s: float = 0.0) -> int:
+    launcher = Launcher(studio, config_path, only, connect, status_period_s=status_period_s)
 
     def on_signal(signum, _frame):
         log.info("%s: stopping every service", signal.Signals(signum).name)
@@ -212,6 +255,12 @@ def up(studio: StudioConfig, config_path: str, only: list[str] | None, connect: 
     signal.signal(signal.SIGTERM, on_signal)
     print(f"studio {studio.name}: starting {len(launcher.children)} service(s): "
           + ", ".join(c.name for c in launcher.children), flush=True)
+    if any(c.kind == "api" for c in launcher.children):
+        base = f"http://{studio.api.host}:{studio.api.port}"
+        cams = [r.camera.id for r in studio.robots]
+        print(f"watch: REST docs {base}/docs · events {base}/api/v1/events · previews "
+              + " ".join(f"{base}/api/v1/cameras/{c}/preview.mjpeg" for c in cams)
+              + f" · metrics {base}/api/v1/metrics · Ctrl-C stops everything", flush=True)
     launcher.run()
     return 0
 

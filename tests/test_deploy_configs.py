@@ -1,0 +1,35 @@
+"""Every shipped config loads: studio configs (1, 2, 4 robots), run-downs, Zenoh JSON5 files,
+and each studio's run-down names only cameras that studio has."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from middleware.config import REPO_ROOT, load_studio, resolve_path
+from services.rundown.model import load_rundown_file
+
+STUDIOS = ["studio.yaml", "studio-1robot.yaml", "studio-4robots.yaml"]
+
+
+@pytest.mark.parametrize("name", STUDIOS)
+def test_studio_config_and_its_rundown(name):
+    cfg = load_studio(REPO_ROOT / "deploy" / name)
+    cams = {r.camera.id for r in cfg.robots}
+    rd = load_rundown_file(resolve_path(cfg.rundown_file))
+    for scene in rd.scenes:
+        assert set(scene.cameras) <= cams, (scene.id, set(scene.cameras) - cams)
+    from deploy.launcher import KINDS
+
+    assert {s.kind for s in cfg.services} <= set(KINDS)
+    for s in cfg.services:
+        if s.kind == "person_tracker":
+            assert s.params["camera"] in cams
+        if s.kind == "robot_controller":
+            cfg.robot(s.params["robot"])
+
+
+@pytest.mark.parametrize("path", sorted((REPO_ROOT / "deploy" / "zenoh").glob("*.json5")), ids=lambda p: p.name)
+def test_zenoh_configs_parse(path: Path):
+    zenoh.Config.from_file(str(path))
