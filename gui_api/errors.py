@@ -7,6 +7,7 @@ Bad input never reaches a 500: every exception type a request can raise is mappe
 from __future__ import annotations
 
 import logging
+import re
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -80,6 +81,22 @@ AUTH_ERRORS: dict[int | str, dict[str, Any]] = {
 CONFLICT: dict[int | str, dict[str, Any]] = {409: {"model": ErrorBody, "description": "conflict (e.g. e-stop)"}}
 
 
+def _allowed(app: FastAPI, path: str) -> list[str]:
+    """Every method the OpenAPI document lists for the path template matching ``path``."""
+    table = getattr(app.state, "allow_table", None)
+    if table is None:
+        table = []
+        for template, ops in app.openapi().get("paths", {}).items():
+            rx = re.compile("^" + re.sub(r"\\{[^/]+?\\}", "[^/]+", re.escape(template)) + "$")
+            table.append((template.count("{"), rx, sorted(m.upper() for m in ops)))
+        table.sort(key=lambda t: t[0])  # OpenAPI: a concrete path wins over a templated one
+        app.state.allow_table = table
+    for _, rx, methods in table:
+        if rx.match(path):
+            return methods
+    return []
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_req: Request, exc: ApiError) -> JSONResponse:
@@ -92,10 +109,15 @@ def install(app: FastAPI) -> None:
         return error_json(422, "invalid", detail, errors)
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_req: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def _http(req: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400:  # FastAPI's "error parsing the body": an invalid body like any other
+            return error_json(422, "invalid", f"body: {exc.detail}", [("body", str(exc.detail))])
         names = {404: "not_found", 405: "method_not_allowed", 401: "unauthorized", 403: "forbidden"}
+        headers = dict(getattr(exc, "headers", None) or {})
+        if exc.status_code == 405:  # Starlette names only the first matching route's methods
+            headers["Allow"] = ", ".join(_allowed(app, req.url.path)) or headers.get("Allow", "")
         return error_json(exc.status_code, names.get(exc.status_code, "http_error"), str(exc.detail),
-                          headers=getattr(exc, "headers", None))
+                          headers=headers or None)
 
     @app.exception_handler(Exception)
     async def _bug(req: Request, exc: Exception) -> JSONResponse:  # a bug, never bad input

@@ -2,7 +2,7 @@
 
 Pure drawing (numpy + OpenCV): frame pixels, the latest Track2D and the ROI in, JPEG bytes out.
 The contour is the tracker's own omega shape (services.person_tracker.omega) posed at the track's
-(x, y, h, θ) -- green while tracking, orange while initializing, red when lost.
+(x, y, h, θ) -- cyan while tracking (it shows on a green wall), orange while initializing, red when lost.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 
 from middleware import schemas
 
-_COLOURS = {"tracking": (60, 220, 60), "initializing": (0, 170, 255), "lost": (40, 40, 230),
+_COLOURS = {"tracking": (255, 230, 0), "initializing": (0, 170, 255), "lost": (40, 40, 230),
             "stopped": (160, 160, 160)}  # BGR
 
 

@@ -83,7 +83,7 @@ _CAM = ["scenes", 0, "cameras", "cam1"]
     (["scenes", 1, "transition_s"], 600, "scenes[1].transition_s", "60"),
     (["scenes", 1, "id"], "a", "scenes", "duplicate scene id 'a'"),
     (["scenes", 0, "colour"], "red", "scenes[0].colour", "not permitted"),
-    (["scenes", 0, "cameras"], {}, "scenes[0].cameras", "at least one camera"),
+    (["scenes", 0, "cameras"], {}, "scenes[0].cameras", "at least 1 item"),
     (["scenes", 0, "cameras"], {"cam/1": {"roi": [0, 0, 1, 1], "target_height": 0.2}}, "scenes[0].cameras", "cam/1"),
     (["scenes"], [], "scenes", "at least 1"),
     (["id"], "bad id!", "id", "pattern"),

@@ -138,6 +138,8 @@ class RobotController:
         return True
 
     def on_roi(self, r: schemas.RoiOverride, now: float) -> None:
+        if r.take_id not in (-1, self.take_id):
+            return  # an override for another take (the run-down moved on): stale
         self.roi_override = None if r.roi is None else tuple(r.roi)  # type: ignore[assignment]
         if self.scene_msg is not None:
             self._apply_scene(now)
@@ -306,6 +308,7 @@ class ControllerService:
         self.last_frame_pub = -math.inf
         self.last_state_pub = -math.inf
         self.frame_tracks: dict[int, schemas.Track2D] = {}
+        self.last_track: schemas.Track2D | None = None  # real time: the newest track, named in each command
         self.track_cv = threading.Condition(self.lock)
         self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM) if params.freed else None
         self.freed_dest = [(h, int(p)) for h, _, p in (d.rpartition(":") for d in self.robot.camera.freed.destinations)]
@@ -337,6 +340,7 @@ class ControllerService:
         with self.track_cv:
             self.ctl.on_track(t)
             self.frame_tracks[t.frame_seq] = t
+            self.last_track = t
             if len(self.frame_tracks) > 64:
                 for k in sorted(self.frame_tracks)[:-32]:
                     del self.frame_tracks[k]
@@ -423,7 +427,7 @@ class ControllerService:
                 now = self.sim_now + (time.monotonic() - self.sim_wall)
                 if ready:
                     sp = self.ctl.cycle(now)
-                    track = None
+                    track = self.last_track
             if ready:
                 self._command([sp.q], sp.dq, now, track)
                 if now - self.last_frame_pub >= 1.0 / self.fps:

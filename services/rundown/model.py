@@ -31,7 +31,7 @@ from middleware.config import ConfigError, format_validation_error
 __all__ = [
     "RundownError", "Balance", "CameraSettings", "Scene", "Rundown", "ID_PATTERN",
     "parse_rundown", "rundown_from_text", "load_rundown_file", "to_dict", "to_json", "to_yaml",
-    "check_cameras", "field_errors",
+    "check_cameras", "check_roi", "field_errors",
 ]
 
 ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
@@ -53,6 +53,16 @@ class _Strict(BaseModel):
 
 
 Percent = Field(50.0, ge=-100.0, le=100.0)
+
+
+def check_roi(v: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """An ROI rectangle x0, y0, x1, y1 inside the normalized image, at least 1 % wide and high."""
+    x0, y0, x1, y1 = v
+    if not (0.0 <= x0 < x1 <= 1.0 and 0.0 <= y0 < y1 <= 1.0):
+        raise ValueError(f"need 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1, got {list(v)}")
+    if x1 - x0 < 0.01 or y1 - y0 < 0.01:
+        raise ValueError(f"ROI {list(v)} is smaller than 1 % of the image in width or height")
+    return v
 
 
 class Balance(_Strict):
@@ -80,12 +90,7 @@ class CameraSettings(_Strict):
     @field_validator("roi")
     @classmethod
     def _roi(cls, v: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
-        x0, y0, x1, y1 = v
-        if not (0.0 <= x0 < x1 <= 1.0 and 0.0 <= y0 < y1 <= 1.0):
-            raise ValueError(f"need 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1, got {list(v)}")
-        if x1 - x0 < 0.01 or y1 - y0 < 0.01:
-            raise ValueError(f"ROI {list(v)} is smaller than 1 % of the image in width or height")
-        return v
+        return check_roi(v)
 
     @model_validator(mode="after")
     def _modes(self) -> "CameraSettings":
@@ -105,7 +110,7 @@ class CameraSettings(_Strict):
 class Scene(_Strict):
     id: str = Field(pattern=ID_PATTERN)
     name: str = Field("", max_length=200)
-    cameras: dict[str, CameraSettings] = Field(description="camera id -> settings; at least one")
+    cameras: dict[str, CameraSettings] = Field(min_length=1, description="camera id -> settings; at least one")
     duration_s: float | None = Field(
         None, gt=0.0, le=86400.0, description="auto-advance after this long on air; null = wait for a manual cue")
     transition_s: float = Field(2.0, ge=0.0, le=60.0, description="time the robots take for the move")

@@ -67,14 +67,15 @@ class RundownService:
         self._last_state = 0.0
         self._active_pub = svc.publisher(keys.ACTIVE_SCENE)
         self._state_pub = svc.publisher(keys.RUNDOWN_STATE)
-        try:
-            self._restore(time.time())
-        except Exception:
-            self.store.close()
-            raise
-        svc.queryable(keys.ACTIVE_SCENE, self._serve_active)
-        svc.queryable(keys.RUNDOWN_COMMAND, self._serve_command)
-        svc.subscribe(keys.CONTROLLER_STATE_ALL, schemas.ControllerState, self._on_controller_state)
+        with self._lock:  # handlers wait until the restored scene is published
+            svc.queryable(keys.ACTIVE_SCENE, self._serve_active)
+            svc.queryable(keys.RUNDOWN_COMMAND, self._serve_command)
+            svc.subscribe(keys.CONTROLLER_STATE_ALL, schemas.ControllerState, self._on_controller_state)
+            try:
+                self._restore(time.time())
+            except Exception:
+                self.store.close()
+                raise
 
     # ------------------------------------------------------------------ start and restart
     def _restore(self, now: float) -> None:

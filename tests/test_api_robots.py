@@ -1,0 +1,82 @@
+"""REST robots: e-stop, reset, mode, jog (manual override) and state, through a real Zenoh
+participant standing in for the controller."""
+from __future__ import annotations
+
+import pytest
+
+from middleware import keys
+
+from .api_backend import AUTH, LoopbackController, RundownRunner, api_client, wait_alive
+from .conftest import wait_for
+
+
+@pytest.fixture
+def env(router, studio_cfg, tmp_path):
+    rd = RundownRunner(router, studio_cfg, tmp_path)
+    ctrl = LoopbackController(router, studio_cfg, "rx160l")
+    with api_client(router, studio_cfg) as (client, bridge):
+        assert wait_alive(bridge, "rundown", "controller_rx160l")
+        assert wait_for(lambda: bridge.controller_state("rx160l"))
+        yield client, bridge, ctrl
+    ctrl.stop()
+    rd.stop()
+
+
+def test_estop_reset_and_state(env):
+    client, bridge, ctrl = env
+    r = client.post("/api/v1/robots/rx160l/estop", headers=AUTH)
+    assert r.status_code == 202 and r.json()["key"] == keys.controller_command("rx160l")
+    assert r.json()["command"]["action"] == "estop"
+    assert wait_for(lambda: client.get("/api/v1/robots/rx160l").json()["estop"] is True)
+    got = client.get("/api/v1/robots/rx160l").json()
+    assert got["model"] == "RX160L" and got["camera"] == "cam1" and got["controller_alive"]
+    assert got["controller_state"]["phase"] == "estop"
+    assert client.post("/api/v1/robots/rx160l/reset", headers=AUTH).status_code == 202
+    assert wait_for(lambda: client.get("/api/v1/robots/rx160l").json()["estop"] is False)
+    assert ctrl.actions() == ["estop", "reset"]
+
+
+def test_estop_is_sent_even_when_the_controller_looks_absent(env):
+    client, bridge, ctrl = env
+    seen = []
+    sub = bridge.svc.session.declare_subscriber(keys.controller_command("rx90"), lambda s: seen.append(s))
+    r = client.post("/api/v1/robots/rx90/estop", headers=AUTH)
+    assert r.status_code == 503 and "controller_rx90" in r.json()["detail"]
+    assert wait_for(lambda: seen)  # published anyway: fail safe
+    assert client.post("/api/v1/robots/rx90/reset", headers=AUTH).status_code == 503
+    sub.undeclare()
+
+
+def test_mode_and_jog(env):
+    client, bridge, ctrl = env
+    r = client.post("/api/v1/robots/rx160l/jog", json={"pan": 0.3}, headers=AUTH)
+    assert r.status_code == 409 and "auto mode" in r.json()["detail"]
+    assert client.put("/api/v1/robots/rx160l/mode", json={"mode": "manual"}, headers=AUTH).status_code == 202
+    assert wait_for(lambda: client.get("/api/v1/robots/rx160l").json()["mode"] == "manual")
+    r = client.post("/api/v1/robots/rx160l/jog", json={"pan": 0.3, "zoom": -1}, headers=AUTH)
+    assert r.status_code == 202 and r.json()["command"]["jog"] == {"pan": 0.3, "zoom": -1.0}
+    assert wait_for(lambda: ctrl.actions()[-1:] == ["jog"])
+    assert ctrl.commands[-1].jog == {"pan": 0.3, "zoom": -1.0}
+    client.post("/api/v1/robots/rx160l/estop", headers=AUTH)
+    assert wait_for(lambda: client.get("/api/v1/robots/rx160l").json()["estop"])
+    r = client.post("/api/v1/robots/rx160l/jog", json={"pan": 0.3}, headers=AUTH)
+    assert r.status_code == 409 and "e-stop" in r.json()["detail"]
+
+
+@pytest.mark.parametrize("body,path", [
+    ({}, "body"), ({"pan": 1.5}, "body.pan"), ({"roll": 0.2}, "body.roll"), ({"pan": "fast"}, "body.pan"),
+    ([], "body"),
+])
+def test_bad_jog_is_422(env, body, path):
+    client, *_ = env
+    r = client.post("/api/v1/robots/rx160l/jog", json=body, headers=AUTH)
+    assert r.status_code == 422 and path in [e["path"] for e in r.json()["errors"]], r.json()
+
+
+def test_unknown_robot_and_bad_mode(env):
+    client, *_ = env
+    assert client.get("/api/v1/robots/r2d2").status_code == 404
+    assert client.post("/api/v1/robots/r2d2/estop", headers=AUTH).status_code == 404
+    r = client.put("/api/v1/robots/rx160l/mode", json={"mode": "turbo"}, headers=AUTH)
+    assert r.status_code == 422 and r.json()["errors"][0]["path"] == "body.mode"
+    assert [x["id"] for x in client.get("/api/v1/robots").json()] == ["rx160l", "rx90"]
