@@ -133,6 +133,11 @@ class Launcher:
         width = max([len(s.name) for s in entries] + [8])
         self.width = width
         self.env = dict(os.environ, **(env or {}), PYTHONUNBUFFERED="1")
+        if not self.connect and studio.router_mode == "process":
+            argv = [sys.executable, "-m", "deploy.router"]
+            for ep in studio.router_listen:
+                argv += ["--listen", ep]
+            self.children.append(Child("router", "router", argv))
         for s in entries:
             mod = module_for(s.kind)
             if not module_exists(mod):
@@ -148,7 +153,10 @@ class Launcher:
 
     # -- lifecycle ---------------------------------------------------------
     def start(self) -> None:
-        if not self.connect:
+        own_router = not self.connect and self.studio.router_mode == "process"
+        if own_router:
+            self._spawn(self.children[0])  # the router first: every other process connects to it
+        elif not self.connect:
             self.router = open_router(self.studio.router_listen)
             log.info("embedded Zenoh router listening on %s", ", ".join(self.studio.router_listen))
         zs = ZenohSettings(mode="client", connect=self.endpoints)
@@ -161,7 +169,8 @@ class Launcher:
             self.board = StatusBoard(self.svc, self.studio)
             self._next_status = time.monotonic() + self.status_period_s
         for c in self.children:
-            self._spawn(c)
+            if c.proc is None:
+                self._spawn(c)
 
     def _spawn(self, c: Child) -> None:
         c.proc = subprocess.Popen(c.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

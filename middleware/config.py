@@ -156,6 +156,8 @@ class StudioConfig(_Strict):
     name: str = "studio"
     zenoh: ZenohSettings = ZenohSettings()
     router_listen: list[str] = ["tcp/127.0.0.1:7447"]
+    # embedded: the router lives in the launcher; process: a supervised child, restarted on a crash
+    router_mode: Literal["embedded", "process"] = "embedded"
     robots: list[Robot]
     overhead: OverheadRig
     presenter: Presenter = Presenter()

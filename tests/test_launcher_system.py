@@ -66,3 +66,29 @@ def test_bad_config_names_key_path(tmp_path, processes):
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2
     assert b"robots[0].model" in out
+
+
+def test_router_process_restart_and_services_reconnect(tmp_path, processes):
+    """router_mode: process — kill -9 the router; the launcher restarts it and every service is
+    reachable again within 5 s."""
+    port = free_port()
+    cfg = _config(tmp_path, port)
+    cfg.write_text(cfg.read_text() + "router_mode: process\n")
+    up = processes.start([PYTHON, "-m", "deploy.cli", "up", "--config", str(cfg)])
+    s = None
+    try:
+        time.sleep(0.5)
+        s = open_session(connect=[f"tcp/127.0.0.1:{port}"], mode="client")
+        assert wait_for(lambda: {"dummy_a", "dummy_b", "launcher"} <= set(_alive(s)), 15), _alive(s)
+        router = next(p for p, cmd in descendants(up.pid).items() if "deploy.router" in cmd)
+        os.kill(router, signal.SIGKILL)
+        t0 = time.monotonic()
+        assert wait_for(lambda: any("deploy.router" in c for p, c in descendants(up.pid).items() if p != router), 5)
+        assert wait_for(lambda: {"dummy_a", "dummy_b", "launcher"} <= set(_alive(s)), 10), _alive(s)
+        assert time.monotonic() - t0 < 5.0 + 1.0  # restart backoff 0.5 s + reconnect
+    finally:
+        if s is not None:
+            s.close()
+    up.send_signal(signal.SIGINT)
+    up.wait(10)
+    assert up.returncode == 0
