@@ -409,6 +409,9 @@ class TruthCamera(_Msg, frozen=True):
 class LockstepAck(_Msg, frozen=True):
     consumer: str
     seq: int
+    # robot -> seq of the last RobotCommand this consumer sent for the frame: the clock applies the
+    # frame's commands only once they have all arrived (commands and acks travel on different keys)
+    robot_seq: dict[str, int] = {}
 
 
 class SimControl(_Msg, frozen=True):

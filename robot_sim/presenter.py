@@ -127,10 +127,14 @@ def _face_texture(mirrored: bool, hair_rgb, skin_rgb) -> np.ndarray:
     img = data.astronaut()[18:196, 138:312].copy()  # hair top to chin, both ears (rows, cols)
     h, w = img.shape[:2]
     yy, xx = np.mgrid[0:h, 0:w]
-    inside = ((xx - w / 2) / (0.43 * w)) ** 2 + ((yy - h * 0.5) / (0.5 * h)) ** 2 <= 1.0
+    # egg-shaped mask: wide over the hair, narrowing to the chin (drops the grey backdrop)
+    v = (yy - 0.5 * h) / (0.5 * h)
+    half_w = np.where(v < 0, 0.45 * w * np.sqrt(np.clip(1 - v ** 2, 0, 1)),
+                      0.45 * w * np.sqrt(np.clip(1 - v ** 2, 0, 1)) * (1 - 0.25 * v))
+    inside = np.abs(xx - w / 2) <= half_w
     hair = np.array(hair_rgb) * 255
     skin = np.array(skin_rgb) * 255
-    fill = np.where((yy < 0.55 * h)[..., None], hair, skin)
+    fill = np.where((yy < 0.45 * h)[..., None], hair, skin)
     out = np.where(inside[..., None], img, fill).astype(np.uint8)
     out = cv2.resize(out, (256, 256), interpolation=cv2.INTER_AREA)
     out[:8, :8] = hair.astype(np.uint8)  # the back of the head samples this corner
@@ -151,19 +155,15 @@ PARTS_HS = ("head", "neck", "chest")
 
 
 class Person:
-    """One human figure in a Scene. ``shadow`` optionally mirrors the head-and-shoulders parts into
-    a second (presenter-only) scene, used by the truth to render the unoccluded silhouette."""
+    """One human figure in a Scene; each part is its own body so segmentation names it."""
 
-    def __init__(self, scene: Scene, look: Appearance, name: str = "presenter", shadow: Scene | None = None):
-        self.scene, self.look, self.name, self.shadow = scene, look, name, shadow
+    def __init__(self, scene: Scene, look: Appearance, name: str = "presenter"):
+        self.scene, self.look, self.name = scene, look, name
         self.dims = Dims(look.height_m, look.build)
         self.bodies: dict[str, int] = {}
-        self.shadow_bodies: dict[str, int] = {}
         self._specs = self._part_specs()
         for part, (kind, dims, rgb, offset, mesh, tex) in self._specs.items():
             self.bodies[part] = self._make(scene, part, kind, dims, rgb, offset, mesh, tex)
-            if shadow is not None and part in PARTS_HS:
-                self.shadow_bodies[part] = self._make(shadow, part, kind, dims, rgb, offset, mesh, tex)
         self.pose = BodyPose()
         self.set_pose(self.pose)
 
@@ -235,22 +235,18 @@ class Person:
         F = self.frames(pose)
         for part, body in self.bodies.items():
             self.scene.move(body, F[part])
-        for part, body in self.shadow_bodies.items():
-            self.shadow.move(body, F[part])
         self._frames = F
 
     def hide(self) -> None:
         for body in self.bodies.values():
             self.scene.move(body, trans(0, 0, -50))
-        for body in self.shadow_bodies.values():
-            self.shadow.move(body, trans(0, 0, -50))
 
     # ---------------------------------------------------------------- truth landmarks
-    def landmarks(self) -> dict[str, np.ndarray]:
-        """World points of the reference pose: neck point, shoulders, head top, head centre, chest
-        bottom, and the unit facing direction."""
+    def landmarks(self, pose: BodyPose | None = None) -> dict[str, np.ndarray]:
+        """World points of the reference pose: neck point, shoulders, head top, head centre, face,
+        and the unit facing directions — of the current pose, or of ``pose`` (pure, no pybullet)."""
         d, s = self.dims, self.dims.s
-        F = self._frames
+        F = self._frames if pose is None else self.frames(pose)
         zs = d.shoulder_z - d.hip_z
         torso = F["chest"]
         pt = lambda T, v: (T @ np.array([v[0], v[1], v[2], 1.0]))[:3]  # noqa: E731
@@ -266,6 +262,25 @@ class Person:
             "body_forward": torso[:3, 0].copy(),
         }
 
+    def hs_corners(self) -> np.ndarray:
+        """World corners of the head, neck and chest parts' local bounding boxes (24 x 3)."""
+        d, s, F = self.dims, self.dims.s, self._frames
+        zs = d.shoulder_z - d.hip_z
+        rx, ry, rz = d.head_r
+        neck_r = 0.06 * s
+        boxes = (("head", (-rx, rx), (-ry, ry), (-rz, rz)),
+                 ("neck", (-neck_r, neck_r), (-neck_r, neck_r), (0.0, d.H - d.shoulder_z)),
+                 ("chest", (-0.12 * s, 0.12 * s), (-d.shoulder_half, d.shoulder_half),
+                  (zs - d.chest_len, zs + 0.06 * s)))
+        out = []
+        for part, xs, ys, zz in boxes:
+            T = F[part]
+            for x in xs:
+                for y in ys:
+                    for z in zz:
+                        out.append((T @ np.array([x, y, z, 1.0]))[:3])
+        return np.array(out)
+
     @property
     def hs_ids(self) -> set[int]:
         return {self.bodies[p] for p in PARTS_HS}
@@ -273,10 +288,6 @@ class Person:
     @property
     def ids(self) -> set[int]:
         return set(self.bodies.values())
-
-    @property
-    def shadow_hs_ids(self) -> set[int]:
-        return set(self.shadow_bodies.values())
 
 
 # =========================================================================== scripted motion

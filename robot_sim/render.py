@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import math
 import pkgutil
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -26,7 +26,7 @@ import pybullet as p
 
 log = logging.getLogger("robot_sim.render")
 
-NEAR_M = 0.05
+NEAR_M = 0.1  # EGL's depth buffer is coarse: keep near/far ratio moderate
 FAR_M = 40.0
 
 
@@ -187,44 +187,51 @@ def blur_sigma_px(K: Intrinsics, focus_m: float, depth_m) -> np.ndarray:
 
 
 def apply_focus(rgb: np.ndarray, depth: np.ndarray, K: Intrinsics, focus_m: float) -> np.ndarray:
-    """Depth-dependent defocus: blend between a few Gaussian-blurred copies per pixel."""
+    """Depth-dependent defocus: per pixel, a linear blend of the two Gaussian-blurred copies whose
+    sigmas bracket the pixel's blur sigma (tent weights over the levels in ``_BLUR_LEVELS``)."""
     sig = blur_sigma_px(K, focus_m, depth).astype(np.float32)
     top = float(sig.max())
     if top < 0.35:
         return rgb
-    levels = [lv for lv in _BLUR_LEVELS if lv <= top * 2 or lv == 0.0]
-    if len(levels) < 2:
-        levels = list(_BLUR_LEVELS[:2])
-    stack = [rgb.astype(np.float32)]
-    for s in levels[1:]:
-        stack.append(cv2.GaussianBlur(stack[0], (0, 0), s))
-    sig = np.clip(sig, 0.0, levels[-1])
-    lv = np.asarray(levels, np.float32)
-    k = np.clip(np.searchsorted(lv, sig, side="right") - 1, 0, len(lv) - 2)
-    t = ((sig - lv[k]) / (lv[k + 1] - lv[k]))[..., None]
-    out = np.zeros_like(stack[0])
-    for i in range(len(lv) - 1):
-        m = (k == i)[..., None]
-        if m.any():
-            out += np.where(m, stack[i] * (1 - t) + stack[i + 1] * t, 0.0)
+    lv = [v for v in _BLUR_LEVELS if v < top] + [next((v for v in _BLUR_LEVELS if v >= top), _BLUR_LEVELS[-1])]
+    lv = np.asarray(sorted(set(lv)), np.float32)
+    flat = np.clip(sig, 0.0, lv[-1]).ravel()
+    out = np.zeros(rgb.shape, np.float32)
+    for i, s_i in enumerate(lv):
+        onehot = np.zeros(len(lv), np.float32)
+        onehot[i] = 1.0
+        w = np.interp(flat, lv, onehot).astype(np.float32).reshape(sig.shape)
+        if not w.any():
+            continue
+        img = rgb if s_i == 0 else cv2.GaussianBlur(rgb, (0, 0), float(s_i))
+        out += img * w[..., None]
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
 
 
 @dataclass
 class SensorNoise:
-    """Seeded Gaussian sensor noise (std in grey levels); deterministic per (seed, camera, frame)."""
+    """Seeded Gaussian sensor noise (std in grey levels); deterministic per (seed, camera, frame).
+
+    Drawn as random bytes through a table of 256 Gaussian quantiles (a 256-level discretized
+    Gaussian): an order of magnitude cheaper than a float normal generator on this machine."""
 
     std: float = 1.5
     seed: int = 0
-    _cache: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        from statistics import NormalDist
+
+        nd = NormalDist(0.0, 1.0)
+        self._lut = np.array([nd.inv_cdf((k + 0.5) / 256) for k in range(256)], np.float32) * self.std + 0.5
 
     def apply(self, rgb: np.ndarray, camera: str, seq: int) -> np.ndarray:
         if self.std <= 0:
             return rgb
-        key = (self.seed, zlib_crc(camera), seq)
-        rng = np.random.default_rng(key)
-        n = rng.normal(0.0, self.std, size=rgb.shape).astype(np.float32)
-        return np.clip(rgb.astype(np.float32) + n + 0.5, 0, 255).astype(np.uint8)
+        rng = np.random.default_rng((self.seed, zlib_crc(camera), seq))
+        idx = np.frombuffer(rng.bytes(rgb.size), np.uint8).reshape(rgb.shape)
+        n = self._lut[idx]
+        n += rgb
+        return np.clip(n, 0, 255).astype(np.uint8)
 
 
 def zlib_crc(s: str) -> int:

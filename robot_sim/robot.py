@@ -5,10 +5,11 @@ computed joint setpoints. This module is that interface's simulated side, pure (
 no clock): :meth:`SimRobot.command` takes a position / velocity / hold setpoint (up to 250 Hz)
 plus zoom and focus, checks it against the robot's position, velocity and acceleration limits,
 and returns a :class:`Fault` naming the joint for every violation; :meth:`SimRobot.step` moves
-the joints one 4 ms control tick towards the (clamped) setpoint, never faster than the speed
-limit and never accelerating harder than the acceleration limit. A limit-violating command is
+the joints in 4 ms control ticks towards the (clamped) setpoint along ruckig's time-optimal,
+jerk-limited trajectory, so the speed and acceleration limits hold by construction. A limit-violating command is
 clamped, never obeyed. Velocity setpoints older than ``WATCHDOG_S`` decay to a stop.
-Departures: no dynamics or PID (the CS-8's servo loop is taken as ideal within the limits).
+Departures: no dynamics or PID (the CS-8's servo loop is taken as ideal within the limits); the
+motion is jerk-limited too (kinematics.max_jerk), which the CS-8 interface does not promise.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
 
 from . import kinematics as kin
 
@@ -46,10 +48,19 @@ class SimRobot:
         self.hfov_range, self.focus_range = tuple(hfov_range), tuple(focus_range)
         self.q = model.clamp(model.home_q if q0 is None else np.asarray(q0, float))
         self.qd = np.zeros(model.dof)
+        self.qdd = np.zeros(model.dof)
+        self._otg = Ruckig(model.dof, TICK_S)
+        self._inp = InputParameter(model.dof)
+        self._out = OutputParameter(model.dof)
+        self._inp.max_velocity = list(model.max_speed)
+        self._inp.max_acceleration = list(model.max_accel)
+        self._inp.max_jerk = list(model.max_jerk)
+        self._inp.synchronization = Synchronization.No  # each joint's servo on its own, like a drive
         self.mode = "hold"
         self.q_target = self.q.copy()
         self.qd_target = np.zeros(model.dof)
         self.v_ff = np.zeros(model.dof)
+        self.a_ff = np.zeros(model.dof)
         self.ff_until = -1.0
         self.hfov = float(np.clip(hfov0 if hfov0 is not None else sum(hfov_range) / 2, *hfov_range))
         self.focus = float(np.clip(focus0, *focus_range))
@@ -90,15 +101,16 @@ class SimRobot:
                 self._fault(faults, names[i], "velocity", v[i], m.max_speed[i],
                             f"{names[i]} setpoint implies {math.degrees(abs(v[i])):.1f}°/s, limit "
                             f"{math.degrees(m.max_speed[i]):.1f}°/s; motion clamped")
-            if streaming:
-                a = (v - self.last_cmd_v) / dt
-                for i in np.nonzero(np.abs(a) > m.max_accel * (1 + TOLERANCE))[0]:
-                    self._fault(faults, names[i], "acceleration", a[i], m.max_accel[i],
-                                f"{names[i]} setpoints imply {math.degrees(abs(a[i])):.0f}°/s², limit "
-                                f"{math.degrees(m.max_accel[i]):.0f}°/s²; motion clamped")
+            # implied acceleration: vs the previous setpoint's speed when streaming, else vs the joints' speed
+            a = (v - (self.last_cmd_v if streaming else self.qd)) / dt
+            for i in np.nonzero(np.abs(a) > m.max_accel * (1 + TOLERANCE))[0]:
+                self._fault(faults, names[i], "acceleration", a[i], m.max_accel[i],
+                            f"{names[i]} setpoints imply {math.degrees(abs(a[i])):.0f}°/s², limit "
+                            f"{math.degrees(m.max_accel[i]):.0f}°/s²; motion clamped")
             self.mode = "position"
             self.q_target = qc
             self.v_ff = np.clip(v, -m.max_speed, m.max_speed)
+            self.a_ff = np.clip(a, -m.max_accel, m.max_accel) if streaming else np.zeros(m.dof)
             self.ff_until = self.time + dt
             self.last_cmd_q, self.last_cmd_v = qc, v
         elif mode == "velocity":
@@ -122,6 +134,8 @@ class SimRobot:
             self.mode = "velocity"
             self.qd_target = qdc
             self.last_cmd_q, self.last_cmd_v = None, qdc
+        elif mode is None:
+            pass  # zoom / focus only
         elif mode == "hold":
             self.mode = "hold"
             self.q_target = self.q.copy()
@@ -152,29 +166,47 @@ class SimRobot:
         """Advance ``dt`` seconds in 4 ms ticks."""
         n = max(1, int(round(dt / TICK_S)))
         for _ in range(n):
-            self._tick(dt / n)
+            self._tick(TICK_S)
 
     def _tick(self, h: float) -> None:
+        """One servo tick: ruckig's time-optimal, jerk-limited step towards the (clamped)
+        setpoint, so speed, acceleration and position limits hold by construction."""
         m = self.model
+        inp = self._inp
+        inp.current_position = list(self.q)
+        inp.current_velocity = list(self.qd)
+        inp.current_acceleration = list(self.qdd)
         if self.mode == "velocity":
             stale = self.last_cmd_time is None or self.time - self.last_cmd_time > WATCHDOG_S
-            v_des = np.zeros(m.dof) if stale else self.qd_target.copy()
-            # brake before a position limit
-            room_hi, room_lo = m.upper - self.q, self.q - m.lower
-            v_des = np.minimum(v_des, np.sqrt(2 * m.max_accel * np.maximum(room_hi, 0)))
-            v_des = np.maximum(v_des, -np.sqrt(2 * m.max_accel * np.maximum(room_lo, 0)))
+            v = np.zeros(m.dof) if stale else self.qd_target.copy()
+            # brake before a position limit: the fastest speed that can still stop in the room left
+            a = m.max_accel
+            room_hi, room_lo = np.maximum(m.upper - self.q, 0), np.maximum(self.q - m.lower, 0)
+            v = np.clip(v, -np.sqrt(2 * a * room_lo) * 0.7, np.sqrt(2 * a * room_hi) * 0.7)
+            inp.control_interface = ControlInterface.Velocity
+            inp.target_velocity = list(v)
         else:
-            e = self.q_target - self.q
-            ff = self.v_ff if self.time < self.ff_until - 1e-12 else 0.0
-            v_des = ff + np.sign(e) * np.minimum(np.sqrt(2 * m.max_accel * np.abs(e)) * 0.9, np.abs(e) / h)
-        v_des = np.clip(v_des, -m.max_speed, m.max_speed)
-        dv = np.clip(v_des - self.qd, -m.max_accel * h, m.max_accel * h)
-        qd = np.clip(self.qd + dv, -m.max_speed, m.max_speed)
-        q = self.q + 0.5 * (self.qd + qd) * h
-        hit = (q > m.upper) | (q < m.lower)
-        q = np.clip(q, m.lower, m.upper)
-        qd[hit] = 0.0
-        self.q, self.qd = q, qd
+            fresh = self.time < self.ff_until - 1e-12
+            at_limit = (self.q_target <= m.lower + 1e-9) | (self.q_target >= m.upper - 1e-9)
+            ff = np.where(at_limit | (not fresh), 0.0, self.v_ff)
+            inp.control_interface = ControlInterface.Position
+            inp.target_position = list(self.q_target)
+            inp.target_velocity = list(ff)
+            inp.target_acceleration = list(np.where(ff == 0.0, 0.0, self.a_ff))
+        if self.mode == "velocity":
+            inp.target_acceleration = [0.0] * m.dof
+        res = self._otg.update(inp, self._out)
+        if res not in (Result.Working, Result.Finished):
+            self.qd = np.zeros(m.dof)  # cannot plan (e.g. numerical trouble): hold where we are
+            self.qdd = np.zeros(m.dof)
+        else:
+            q = np.asarray(self._out.new_position, float)
+            qd = np.asarray(self._out.new_velocity, float)
+            qdd = np.asarray(self._out.new_acceleration, float)
+            hit = (q > m.upper) | (q < m.lower)
+            self.q = np.clip(q, m.lower, m.upper)
+            self.qd = np.where(hit, 0.0, np.clip(qd, -m.max_speed, m.max_speed))
+            self.qdd = np.where(hit, 0.0, qdd)
         zr = (self.hfov_range[1] - self.hfov_range[0]) / ZOOM_FULL_RANGE_S * h
         self.hfov += float(np.clip(self.hfov_target - self.hfov, -zr, zr))
         fr = (self.focus_range[1] - self.focus_range[0]) / FOCUS_FULL_RANGE_S * h

@@ -26,10 +26,8 @@ from __future__ import annotations
 
 import collections
 import logging
-import math
 import threading
 import time
-from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -52,8 +50,10 @@ class SimParams(BaseModel):
     seed: int | None = None
     loop: bool | None = None  # restart the scenario at its end; default studio.sim.loop
     lockstep_timeout_s: float = Field(5.0, gt=0, le=600)
-    wait_consumers: int = Field(0, ge=0)  # lockstep: hold frame 0 until this many consumers registered (or timeout)
     truth: bool = True
+    # cameras with per-camera truth (each costs a silhouette render); default: the robots' TV cameras
+    truth_cameras: list[str] | None = None
+    overhead_every: int = Field(1, ge=1, le=10)  # render the overhead pair every n-th frame
     cameras: list[str] | None = None  # default: all
     frames: int | None = Field(None, gt=0)  # stop after this many frames (tests, benchmarks)
     realtime_factor: float = Field(1.0, gt=0, le=10)  # real time mode: sim seconds per wall second
@@ -86,13 +86,18 @@ class SimService:
         log.info("sim: scenario %s, renderer %s, %s clock, cameras %s", self.scenario, self.studio.renderer,
                  "lockstep" if self.lockstep else "real-time", cams)
         self._frame_pubs = {c: svc.publisher(keys.frame(c)) for c in cams}
-        self._truth_pubs = {c: svc.publisher(keys.truth_camera(c)) for c in cams}
+        tv = [r.camera.id for r in st.robots]
+        truth_cams = params.truth_cameras if params.truth_cameras is not None else [c for c in cams if c in tv]
+        self._truth_pubs = {c: svc.publisher(keys.truth_camera(c)) for c in truth_cams if c in cams}
+        self._overhead = {c.id for c in st.overhead.cameras}
         self._truth_presenter = svc.publisher(keys.truth_presenter())
         self._state_pubs = {r: svc.publisher(keys.robot_state(r)) for r in self.studio.robots}
         self._lock = threading.Lock()
         self._commands: collections.deque[tuple[str, schemas.RobotCommand]] = collections.deque()
         self._consumers: set[str] = set()
         self._acks: dict[str, int] = {}
+        self._ack_robot_seq: dict[str, dict[str, int]] = {}
+        self._cmd_seq: dict[str, int] = {}
         self._ack_cv = threading.Condition()
         self._paused = False
         self._presenter_visible = True
@@ -114,6 +119,9 @@ class SimService:
             return
         with self._lock:
             self._commands.append((rid, cmd))
+        with self._ack_cv:
+            self._cmd_seq[rid] = max(cmd.seq, self._cmd_seq.get(rid, -1))
+            self._ack_cv.notify_all()
         self.svc.counters["commands"] += 1
 
     def _on_control(self, msg: schemas.SimControl, _key: str) -> None:
@@ -122,7 +130,7 @@ class SimService:
                 self._paused = True
             elif msg.action == "resume":
                 self._paused = False
-            elif msg.action == "set_light":
+            elif msg.action == "set_light":  # light intensity; None restores the scenario's lights
                 self._light_override = None if msg.value is None else max(0.05, min(3.0, float(msg.value)))
             elif msg.action == "set_presenter_visible":
                 self._presenter_visible = bool(msg.value) if msg.value is not None else True
@@ -130,8 +138,20 @@ class SimService:
 
     def _on_ack(self, ack: schemas.LockstepAck, _key: str) -> None:
         with self._ack_cv:
-            self._acks[ack.consumer] = max(ack.seq, self._acks.get(ack.consumer, -1))
+            if ack.seq >= self._acks.get(ack.consumer, -1):
+                self._acks[ack.consumer] = ack.seq
+                self._ack_robot_seq[ack.consumer] = dict(ack.robot_seq)
             self._ack_cv.notify_all()
+
+    def _waiting_for(self, seq: int) -> list[str]:
+        """Consumers whose ack of ``seq``, or whose commands announced by it, have not arrived."""
+        out = []
+        for c in self._consumers:
+            if self._acks.get(c, -1) < seq:
+                out.append(c)
+            elif any(self._cmd_seq.get(r, -1) < n for r, n in self._ack_robot_seq.get(c, {}).items()):
+                out.append(f"{c} (commands)")
+        return sorted(out)
 
     def _on_consumer(self, key: str, alive: bool) -> None:
         name = keys.last_segment(key)
@@ -166,27 +186,21 @@ class SimService:
             pub.put(self.studio.robot_state(rid, wall_time=now, seq=self._state_seq))
 
     def _apply_overrides(self) -> None:
-        if self._light_override is not None:
-            base = self.studio.lighting
-            val = self._light_override
-
-            def lit(t, _base=base, _v=val):
-                L = _base(t)
-                L.intensity = _v
-                return L
-            self.studio.lighting = lit  # type: ignore[method-assign]
-            self._light_override = None
-        if not self._presenter_visible:
-            self.studio.presenter.hide()
-            self.studio._synced = -1.0
+        with self._lock:
+            light, visible = self._light_override, self._presenter_visible
+        self.studio.light_override = light
+        self.studio.presenter_visible = visible
 
     def _publish_frame(self) -> None:
         wall = time.time()
         self._apply_overrides()
+        skip_overhead = self.studio.frame_seq % self.params.overhead_every != 0
         for c in self.cameras:
+            if skip_overhead and c in self._overhead:
+                continue
             self._frame_pubs[c].put(self.studio.frame(c, wall_time=wall))
             self.svc.counters["frames"] += 1
-            if self.params.truth:
+            if self.params.truth and c in self._truth_pubs:
                 self._truth_pubs[c].put(self.studio.truth(c))
         if self.params.truth:
             self._truth_presenter.put(self.studio.truth_presenter())
@@ -210,7 +224,7 @@ class SimService:
         deadline = time.monotonic() + self.params.lockstep_timeout_s
         with self._ack_cv:
             while not self.svc.stop.is_set():
-                missing = sorted(c for c in self._consumers if self._acks.get(c, -1) < seq)
+                missing = self._waiting_for(seq)
                 if not missing:
                     return
                 left = deadline - time.monotonic()
@@ -219,19 +233,6 @@ class SimService:
                     self.svc.event("lockstep_timeout", f"frame {seq}: no ack from {', '.join(missing)} within "
                                    f"{self.params.lockstep_timeout_s:.1f} s; advancing",
                                    sim_time=self.studio.sim_time, data={"seq": seq, "missing": ",".join(missing)})
-                    return
-                self._ack_cv.wait(min(left, 0.2))
-
-    def _wait_registration(self) -> None:
-        need = self.params.wait_consumers
-        deadline = time.monotonic() + self.params.lockstep_timeout_s
-        with self._ack_cv:
-            while len(self._consumers) < need and not self.svc.stop.is_set():
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    self.svc.event("lockstep_timeout", f"only {len(self._consumers)} of {need} lockstep consumers "
-                                   f"registered within {self.params.lockstep_timeout_s:.1f} s; starting",
-                                   data={"seq": -1, "missing": need - len(self._consumers)})
                     return
                 self._ack_cv.wait(min(left, 0.2))
 
@@ -253,7 +254,6 @@ class SimService:
     def run_lockstep(self) -> None:
         self._wait_for_consumers()
         frames = 0
-        self._wait_registration()
         while not self.svc.stop.is_set():
             if self._paused:
                 self.svc.stop.wait(0.05)
@@ -302,9 +302,10 @@ class SimService:
                 frames += 1
                 if self.params.frames and frames >= self.params.frames:
                     break
+            before = self.studio.sim_time
             if not self._maybe_restart():
                 break
-            if self.studio.sim_time < sim0:  # restarted
+            if self.studio.sim_time < before:  # restarted: a new clock origin
                 wall0, sim0, last_frame = time.monotonic(), self.studio.sim_time, -1
             self.svc.gauges["sim_time"] = self.studio.sim_time
 

@@ -86,6 +86,8 @@ class Studio:
         self.cfg: StudioConfig | None = None
         self.sim_time = 0.0
         self.faults: list[Fault] = []
+        self.light_override: float | None = None  # SimControl set_light: intensity replacing the scenario's
+        self.presenter_visible = True  # SimControl set_presenter_visible
         self._closed = False
 
     # ---------------------------------------------------------------- set-up
@@ -161,8 +163,8 @@ class Studio:
             except KeyError:
                 raise ConfigError(f"overhead.cameras: {oc.id!r} has no true pose in robot_sim/rig.py "
                                   f"(known: {[c.id for c in TRUE_OVERHEAD]})") from None
-        self._cache: dict[str, tuple[float, RenderResult, Intrinsics, np.ndarray]] = {}
-        self._synced = -1.0
+        self._cache: dict[str, tuple[tuple, RenderResult, Intrinsics, np.ndarray]] = {}
+        self._synced: tuple | None = None
         self._sync(0.0)
 
     _egl_owner: "Studio | None" = None  # pybullet's EGL plugin keeps one scene per process
@@ -377,6 +379,8 @@ class Studio:
                 cur["color"] = cur["color"] + u * (np.asarray(cue.color) - cur["color"])
             if cue.direction is not None:
                 cur["direction"] = cur["direction"] + u * (np.asarray(cue.direction) - cur["direction"])
+        if self.light_override is not None:
+            cur["intensity"] = self.light_override
         return Lighting(direction=tuple(float(v) for v in cur["direction"]), intensity=float(cur["intensity"]),
                         color=tuple(float(v) for v in cur["color"]), ambient=L.ambient, diffuse=L.diffuse,
                         specular=L.specular)
@@ -384,18 +388,20 @@ class Studio:
     # ---------------------------------------------------------------- rendering
     def _sync_people(self, t: float) -> None:
         self.presenter.set_pose(self.presenter_script.pose(t, self.presenter.dims))
+        if not self.presenter_visible:
+            self.presenter.hide()
         for per, scr in self.distractors:
             per.set_pose(scr.pose(t, per.dims))
 
     def _sync(self, t: float) -> None:
-        if self._synced == t:
+        if self._synced == (t, self.presenter_visible):
             return
         self._sync_people(t)
         for rid, robot in self.robots.items():
             body, joints = self._urdf[rid]
             for j, qv in zip(joints, robot.q):
                 p.resetJointState(body, j, float(qv), physicsClientId=self.client)
-        self._synced = t
+        self._synced = (t, self.presenter_visible)
 
     def camera_model(self, camera: str) -> tuple[Intrinsics, np.ndarray]:
         """Intrinsics and world pose (OpenCV axes) of a camera at the current sim time."""
@@ -409,12 +415,12 @@ class Studio:
 
     def _render_raw(self, camera: str) -> tuple[RenderResult, Intrinsics, np.ndarray]:
         hit = self._cache.get(camera)
-        if hit and hit[0] == self.sim_time:
+        if hit and hit[0] == (self.sim_time, self.presenter_visible, self.light_override):
             return hit[1], hit[2], hit[3]
         self._sync(self.sim_time)
         K, T = self.camera_model(camera)
         res = render(self.client, self.renderer, K, T, self.lighting(self.sim_time))
-        self._cache[camera] = (self.sim_time, res, K, T)
+        self._cache[camera] = ((self.sim_time, self.presenter_visible, self.light_override), res, K, T)
         return res, K, T
 
     def render(self, camera: str) -> tuple[np.ndarray, Intrinsics]:

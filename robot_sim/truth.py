@@ -15,9 +15,11 @@ Definitions (also in robot_sim/README.md; shared with every benchmark via shared
   plane of the same camera. Visible fraction = (silhouette pixels that lie inside the image and
   show one of those same parts in the full render) / (all silhouette pixels). Occluders are props,
   other people, robots and the presenter's own arms and hands. Computed with pybullet's
-  segmentation masks: the silhouette is rendered in a presenter-only shadow scene through an
-  off-axis window covering the silhouette's projected bounding box at the camera's pixel scale
-  (decimated by an integer factor when larger than 1280 px).
+  segmentation masks: the silhouette is rendered with every other body moved out of sight (same
+  client and renderer as the image, so the rasterization is identical) through an off-axis window
+  covering the silhouette's projected bounding box at the camera's pixel scale (decimated by an
+  integer factor when larger than 1280 px). (pybullet's EGL plugin keeps one scene per process,
+  so a second presenter-only client is not an option.)
 - Facing: the horizontal angle between the head's forward axis and the direction from the head
   to the camera is below 30°.
 """
@@ -27,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import pybullet as p
 
 from .render import Intrinsics, Lighting, RenderResult, project, render
 
@@ -77,9 +80,11 @@ def silhouette_window(K: Intrinsics, T_wc: np.ndarray, corners_world: np.ndarray
     return u0, v0, w, h, k
 
 
-def visible_fraction(shadow_client: int, renderer: str, K: Intrinsics, T_wc: np.ndarray,
-                     main: RenderResult, hs_ids: set[int], shadow_hs_ids: set[int],
-                     corners_world: np.ndarray) -> float:
+def visible_fraction(client: int, renderer: str, K: Intrinsics, T_wc: np.ndarray,
+                     main: RenderResult, hs_ids: set[int], corners_world: np.ndarray) -> float:
+    """Fraction of the head-and-shoulders silhouette visible in ``main`` (see module docstring).
+
+    Moves every body but ``hs_ids`` away for the silhouette render and puts them back."""
     win = silhouette_window(K, T_wc, corners_world)
     if win is None:
         return 0.0
@@ -90,8 +95,17 @@ def visible_fraction(shadow_client: int, renderer: str, K: Intrinsics, T_wc: np.
         ww, hh = math.ceil(w / k), math.ceil(h / k)
         Kw = Intrinsics(K.width, K.height, K.fx / k, K.fy / k, (K.cx + 0.5) / k - 0.5, (K.cy + 0.5) / k - 0.5)
         window = (math.floor(u0 / k), math.floor(v0 / k), ww, hh)
-    shadow = render(shadow_client, renderer, Kw, T_wc, Lighting(), window=window)
-    sil = np.isin(shadow.seg, list(shadow_hs_ids))
+    others = [b for b in (p.getBodyUniqueId(i, physicsClientId=client)
+                          for i in range(p.getNumBodies(physicsClientId=client))) if b not in hs_ids]
+    saved = [p.getBasePositionAndOrientation(b, physicsClientId=client) for b in others]
+    try:
+        for b, (pos, orn) in zip(others, saved):
+            p.resetBasePositionAndOrientation(b, (pos[0], pos[1], pos[2] - 1000.0), orn, physicsClientId=client)
+        alone = render(client, renderer, Kw, T_wc, Lighting(), window=window)
+    finally:
+        for b, (pos, orn) in zip(others, saved):
+            p.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=client)
+    sil = np.isin(alone.seg, list(hs_ids))
     total = int(sil.sum())
     if total == 0:
         return 0.0

@@ -298,7 +298,7 @@ def build_world(scene: Scene, variant: str, extra_props: list[PropSpec] = ()) ->
     if variant == "greenwall":
         # chroma-key cyclorama: wall plus the floor in front of it, both key green
         w.bodies.append(scene.box((0.0, SET_WALL_Y + 0.02, 2.0), (4.0, 0.02, 2.0), CHROMA_GREEN, name="greenwall"))
-        w.bodies.append(scene.box((0.0, SET_WALL_Y - 1.0, 0.002), (4.0, 1.0, 0.004), CHROMA_GREEN, name="greenfloor"))
+        w.bodies.append(scene.box((0.0, SET_WALL_Y - 1.0, 0.01), (4.0, 1.0, 0.01), CHROMA_GREEN, name="greenfloor"))  # 2 cm: no z-fighting
         props: list[PropSpec] = []
     else:
         w.bodies.append(scene.box((0.0, SET_WALL_Y + 0.02, 2.0), (4.4, 0.02, 2.0), (0.62, 0.55, 0.48), name="setwall"))

@@ -473,7 +473,7 @@ class ControllerService:
             self._publish_pose(t0)
             self._flush_events()
             self._publish_state(force=True)
-            ack_pub.put(schemas.LockstepAck(consumer=self.svc.name, seq=k))
+            ack_pub.put(schemas.LockstepAck(consumer=self.svc.name, seq=k, robot_seq={self.robot.id: self.seq}))
             last_frame = k
 
     def close(self) -> None:

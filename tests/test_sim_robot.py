@@ -1,0 +1,104 @@
+"""Simulated robot interface (issue 3 §5): limits enforced, faults name the joint. Pure, fast."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from robot_sim import kinematics as kin
+from robot_sim.robot import TICK_S, SimRobot
+
+
+@pytest.fixture(params=["RX160L", "RX90"])
+def robot(request):
+    m = kin.model(request.param)
+    return SimRobot("r", m, np.eye(4), (8.0, 60.0), (0.5, 20.0))
+
+
+def test_position_beyond_limit_is_clamped_with_fault(robot):
+    m = robot.model
+    q = robot.q.copy()
+    q[1] = m.upper[1] + 0.5
+    faults = robot.command("position", q=q)
+    pos = [f for f in faults if f.kind == "position"]
+    assert [f.joint for f in pos] == [m.joint_names[1]]
+    assert pos[0].limit == pytest.approx(m.upper[1])
+    for _ in range(3000):  # 12 s: long enough to get anywhere
+        robot.step(TICK_S)
+        assert robot.q[1] <= m.upper[1] + 1e-12
+    assert robot.q[1] == pytest.approx(m.upper[1], abs=1e-6)
+
+
+def test_jump_is_followed_within_speed_and_acceleration_limits(robot):
+    m = robot.model
+    q = robot.q.copy() + np.where(np.arange(m.dof) % 2 == 0, 0.8, -0.8)
+    q = m.clamp(q)
+    faults = robot.command("position", q=q)
+    assert {f.kind for f in faults} == {"velocity", "acceleration"}  # a 0.8 rad jump in one tick
+    prev_qd = robot.qd.copy()
+    for _ in range(2000):
+        robot.step(TICK_S)
+        assert np.all(np.abs(robot.qd) <= m.max_speed * (1 + 1e-9))
+        assert np.all(np.abs(robot.qd - prev_qd) <= m.max_accel * TICK_S * (1 + 1e-6))
+        prev_qd = robot.qd.copy()
+    np.testing.assert_allclose(robot.q, q, atol=1e-6)
+
+
+def test_smooth_stream_within_limits_raises_no_fault(robot):
+    m = robot.model
+    q0 = robot.q.copy()
+    faults = []
+    towards_centre = np.where((m.lower + m.upper) / 2 >= q0, 1.0, -1.0)
+    w = 2 * math.pi * 0.5
+    amp = 0.4 * m.max_speed.min() / w  # peak speed 40 % of the slowest joint's limit
+    for k in range(1, 500):  # 2 s of a smooth stream starting at rest
+        t = k * TICK_S
+        q = q0 + towards_centre * amp * (1 - math.cos(w * t))
+        faults += robot.command("position", q=q)
+        robot.step(TICK_S)
+    assert faults == []
+    np.testing.assert_allclose(robot.q, q, atol=2e-3)
+
+
+def test_velocity_command_beyond_limit_clamped_with_fault(robot):
+    m = robot.model
+    qd = np.zeros(m.dof)
+    qd[0] = 3 * m.max_speed[0]
+    faults = robot.command("velocity", qd=qd)
+    assert any(f.kind == "velocity" and f.joint == m.joint_names[0] for f in faults)
+    for _ in range(20):
+        robot.command("velocity", qd=qd)
+        robot.step(TICK_S)
+        assert abs(robot.qd[0]) <= m.max_speed[0] + 1e-9
+
+
+def test_velocity_watchdog_stops_the_robot(robot):
+    m = robot.model
+    qd = np.zeros(m.dof)
+    qd[0] = 0.5 * m.max_speed[0]
+    for _ in range(100):
+        robot.command("velocity", qd=qd)
+        robot.step(TICK_S)
+    assert robot.qd[0] > 0.4 * m.max_speed[0]
+    for _ in range(200):  # no more commands: watchdog decelerates to a stop
+        robot.step(TICK_S)
+    assert robot.qd[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_bad_setpoints_refused(robot):
+    q_before = robot.q.copy()
+    f1 = robot.command("position", q=[0.0, 1.0])
+    f2 = robot.command("position", q=[float("nan")] * robot.model.dof)
+    assert f1 and f1[0].kind == "command" and f2 and f2[0].kind == "command"
+    robot.step(0.1)
+    np.testing.assert_allclose(robot.q, q_before)
+
+
+def test_zoom_and_focus_clamped_to_lens_range(robot):
+    faults = robot.command(None, zoom_hfov_deg=90.0, focus_m=0.1)
+    assert {f.joint for f in faults} == {"zoom", "focus"}
+    robot.step(3.0)
+    assert robot.hfov == pytest.approx(60.0)
+    assert robot.focus == pytest.approx(0.5)
+    assert robot.faults == 2

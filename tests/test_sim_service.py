@@ -1,0 +1,166 @@
+"""The sim as a Zenoh service (issue 3 §5–§7): lockstep reproducibility (same frame hashes twice,
+with a consumer that commands a robot in response to each frame), lockstep timeout reported,
+robot states at 250 Hz of sim time, fault Events naming the joint, real-time frames.
+Integration tier: a real router on a free loopback port and real client sessions."""
+from __future__ import annotations
+
+import hashlib
+import math
+import threading
+
+import pytest
+
+from middleware import keys, schemas
+from middleware.config import ZenohSettings
+from middleware.service import ServiceConfig
+from tests.conftest import wait_for
+
+
+def _cfg(router, studio_cfg, **params) -> ServiceConfig:
+    return ServiceConfig(name="sim", kind="sim", studio=studio_cfg,
+                         zenoh=ZenohSettings(mode="client", connect=[router]), params=params)
+
+
+class Consumer:
+    """A lockstep consumer: on frame k it (optionally) commands rx160l, then acks k."""
+
+    def __init__(self, session, name="tester", command=True, ack=True, bad_command_at: int | None = None):
+        self.s, self.name = session, name
+        self.hashes: dict[int, str] = {}
+        self.states: list[schemas.RobotState] = []
+        self.truths: list[schemas.TruthCamera] = []
+        self.events: list[schemas.Event] = []
+        self.renderers: set[str] = set()
+        self.q0 = None
+        self.command, self.ack, self.bad_at = command, ack, bad_command_at
+        self.lock = threading.Lock()
+        self.token = session.liveliness().declare_token(keys.lockstep_consumer(name))
+        self.subs = [
+            session.declare_subscriber(keys.frame("cam1"), self._on_frame),
+            session.declare_subscriber(keys.robot_state("rx160l"), self._on_state),
+            session.declare_subscriber(keys.truth_camera("cam1"), self._on_truth),
+            session.declare_subscriber(keys.event("sim"), self._on_event),
+        ]
+
+    def _on_state(self, sample):
+        st = schemas.decode(schemas.RobotState, sample.payload.to_bytes())
+        with self.lock:
+            self.states.append(st)
+            if self.q0 is None:
+                self.q0 = list(st.q)
+
+    def _on_truth(self, sample):
+        self.truths.append(schemas.decode(schemas.TruthCamera, sample.payload.to_bytes()))
+
+    def _on_event(self, sample):
+        self.events.append(schemas.decode(schemas.Event, sample.payload.to_bytes()))
+
+    def _on_frame(self, sample):
+        f = schemas.Frame.decode(sample.payload.to_bytes())
+        self.hashes[f.seq] = hashlib.sha1(bytes(f.pixels)).hexdigest()
+        self.renderers.add(f.renderer)
+        with self.lock:
+            q0 = self.q0
+        commanding = self.command and q0 is not None and f.seq >= 1  # frame 0 may come before the first state
+        if commanding:
+            q = list(q0)
+            q[0] += 0.01 * math.sin(0.5 * f.seq)  # a small, deterministic pan in response to the frame
+            if self.bad_at is not None and f.seq == self.bad_at:
+                q[1] = 9.0  # far beyond joint_2's limit
+            cmd = schemas.RobotCommand(robot="rx160l", seq=f.seq, wall_time=0.0, sim_time=f.sim_time, q=q)
+            self.s.put(keys.robot_command("rx160l"), schemas.encode(cmd))
+        if self.ack:
+            sent = {"rx160l": f.seq} if commanding else {}
+            self.s.put(keys.lockstep_ack(self.name), schemas.encode(
+                schemas.LockstepAck(consumer=self.name, seq=f.seq, robot_seq=sent)))
+
+    def close(self):
+        for s in self.subs:
+            s.undeclare()
+        self.token.undeclare()
+
+
+def _run_sim(cfg):
+    from robot_sim import service
+
+    service.main(cfg)
+
+
+@pytest.mark.slow
+def test_lockstep_is_reproducible(router, client_factory, studio_cfg):
+    runs = []
+    for _ in range(2):
+        c = Consumer(client_factory())
+        _run_sim(_cfg(router, studio_cfg, scenario="greenwall_walk", lockstep=True, frames=6, cameras=["cam1"],
+                      wait_consumers=["tester"], lockstep_timeout_s=20.0))
+        assert wait_for(lambda: len(c.hashes) == 6, 5.0)
+        runs.append(dict(c.hashes))
+        # 250 Hz of sim time: 10 robot states per 40 ms frame (plus one at each frame)
+        ts = sorted({round(s.sim_time, 6) for s in c.states})
+        steps = {round(b - a, 6) for a, b in zip(ts, ts[1:])}
+        assert steps == {0.004}, steps
+        assert not [e for e in c.events if e.kind == "lockstep_timeout"]
+        assert len(c.truths) == 6
+        c.close()
+    assert sorted(runs[0]) == list(range(6))
+    assert runs[0] == runs[1]
+    # the consumer's commands moved the camera: consecutive frames differ
+    assert len(set(runs[0].values())) == 6
+
+
+@pytest.mark.slow
+def test_lockstep_timeout_is_reported(router, client_factory, studio_cfg):
+    c = Consumer(client_factory(), name="sleepy", command=False, ack=False)
+    _run_sim(_cfg(router, studio_cfg, scenario="greenwall_walk", lockstep=True, frames=3, cameras=["cam1"],
+                  wait_consumers=["sleepy"], lockstep_timeout_s=0.5, truth=False))
+    assert wait_for(lambda: len([e for e in c.events if e.kind == "lockstep_timeout"]) >= 3, 5.0)
+    ev = [e for e in c.events if e.kind == "lockstep_timeout"][0]
+    assert "sleepy" in ev.reason
+    c.close()
+
+
+@pytest.mark.slow
+def test_command_beyond_limit_raises_fault_event(router, client_factory, studio_cfg):
+    c = Consumer(client_factory(), bad_command_at=2)
+    _run_sim(_cfg(router, studio_cfg, scenario="greenwall_walk", lockstep=True, frames=5, cameras=["cam1"],
+                  wait_consumers=["tester"], lockstep_timeout_s=20.0, truth=False))
+    assert wait_for(lambda: any(e.kind == "fault" for e in c.events), 5.0)
+    faults = [e for e in c.events if e.kind == "fault"]
+    assert any(e.robot == "rx160l" and e.data.get("joint") == "joint_2" and e.data.get("limit_kind") == "position"
+               for e in faults), faults
+    from robot_sim import kinematics as kin
+
+    upper = kin.model("RX160L").upper[1]
+    assert all(s.q[1] <= upper + 1e-9 for s in c.states)  # never obeyed
+    c.close()
+
+
+@pytest.mark.slow
+def test_realtime_mode_publishes_frames(router, client_factory, studio_cfg):
+    c = Consumer(client_factory(), command=False, ack=False)
+    _run_sim(_cfg(router, studio_cfg, scenario="greenwall_walk", lockstep=False, frames=3, cameras=["cam1"],
+                  truth=False))
+    assert wait_for(lambda: len(c.hashes) == 3, 5.0)
+    seqs = sorted(c.hashes)
+    assert seqs == sorted(set(seqs)) and seqs[0] >= 0
+    assert c.renderers <= {"egl", "tiny"} and len(c.renderers) == 1
+    c.close()
+
+
+@pytest.mark.system
+def test_studio_sim_cli_runs_as_a_process(router, client_factory, processes):
+    """``studio sim --scenario … --lockstep --frames N`` as a real process: frames arrive, exit code 0."""
+    import sys
+
+    c = Consumer(client_factory(), name="cli_consumer", command=False)
+    proc = processes.start([sys.executable, "-c", "import sys; from robot_sim.cli import sim_main; sys.exit(sim_main(sys.argv[1:]))",
+                            "--scenario", "greenwall_walk", "--lockstep", "--frames", "3", "--cameras", "cam1",
+                            "--no-truth", "--config", "deploy/studio.yaml", "--connect", router,
+                            "--param", "wait_consumers=[cli_consumer]", "--param", "wait_consumers_s=60"])
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        c.close()
+    assert proc.returncode == 0, out.decode(errors="replace")[-2000:]
+    assert sorted(c.hashes) == [0, 1, 2]
+    assert "renderer" in out.decode(errors="replace")
