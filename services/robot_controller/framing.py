@@ -8,17 +8,31 @@ calculated distance"), in normal mode (X/Y linear and pan/tilt together) or hold
 pan/tilt only; phase 2 linear X/Y to hold a predefined camera viewing angle). The paper gives no
 equations; what follows is ours and is written by hand because no library does it.
 
-Per axis, with the reference point p = (x/W, y/H) extrapolated to ``now`` (latency compensation,
-issue 6 §1: p += v·(now − stamp), at most ``max_extrapolation_s``):
+Per image axis, with the reference point p = (x/W, y/H) extrapolated to ``now`` (latency
+compensation, issue 6 §1: p += v·(now − stamp), at most ``max_extrapolation_s``):
 
-    e      = signed distance from p to the ROI rectangle along that image axis (0 inside)
-    speed  = balance/100 · axis_max · clip(e / saturation_distance, −1, 1)
+    e      = signed distance from p to the (hysteresis-shrunk) ROI along that axis, as an angle
+             (normalized distance × 2 tan(fov/2), so the loop gain does not change with zoom)
+    pan    = clip(ω_ff − pan_gain · e_x,  ±|balance_pan|/100 · pan_max)
+    tilt   = clip(ω_ff − tilt_gain · e_y, ±|balance_tilt|/100 · tilt_max)
+    truck  = clip(truck_gain · e_x, X/Y balance caps)          (normal mode)
 
-Deadband with hysteresis (no hunting): an idle axis starts only when p leaves the ROI; a moving
-axis aims at the ROI shrunk by ``hysteresis`` of its half-size per side and stops (exactly zero)
-once p is inside that inner rectangle. Horizontal error drives pan and X/Y (trucking sideways
-along the camera's floor-projected right axis, split into world X and Y, each within its balance
-speed); vertical error drives tilt.
+i.e. proportional to the distance from the ROI and limited by the scene's balance speed, as the
+paper asks. ω_ff (optional) is the presenter's angular rate (the track's image velocity plus the
+camera's own rate): a feed-forward that removes the lag of a purely proportional law when the
+presenter walks; it acts only while the axis is moving. The image velocity used for the
+extrapolation and the presenter's rate are low-passed once per track (``rate_tau_s``), so tracker
+noise neither triggers motion nor keeps it going.
+
+Deadband with hysteresis (no hunting): an idle axis starts only when p leaves the ROI (or the
+presenter's image motion would take it out within ``lookahead_s``); a moving axis aims at the ROI
+shrunk by ``hysteresis`` of its half-size per side and stops (exactly zero) once p is
+``stop_fraction`` of that margin inside the ROI and the presenter stands (image rate below
+``rate_min``), so it stops at a finite speed instead of creeping, and a walking presenter is
+followed rather than caught up with again and again. A still presenter inside the ROI causes no
+motion at all. Horizontal error drives pan and X/Y (trucking sideways along the camera's
+floor-projected right axis, split into world X and Y, each within its balance speed); vertical
+error drives tilt.
 
 Conventions (departures the paper leaves open):
 - X, Y: camera pivot velocity in the **world** floor plane, m/s. The pivot is the flange, which
@@ -34,7 +48,8 @@ Conventions (departures the paper leaves open):
   (perpendicular to its line of sight) with a pan feed-forward v/D that keeps the presenter where
   he is in the image, until the viewing angle is restored.
 - zoom: holds the presenter height h (shoulder line to top of head) at the scene's target
-  fraction of the image height: d/dt log tan(hfov/2) = gain · log((h/H) / target), rate-limited,
+  fraction of the image height: d/dt log tan(hfov/2) = gain · log((h/H) / target) (log tan rather
+  than the brief's log hfov: image size ∝ 1/tan(hfov/2) exactly for a pinhole), rate-limited,
   with a deadband; zooming in waits while the presenter is outside the ROI (zooming in would push
   an off-centre presenter further out).
 - focus: distance camera → presenter from the overhead 3D position when given, else from h and the
@@ -54,6 +69,8 @@ from typing import Literal
 import numpy as np
 
 from robot_sim import kinematics as K
+
+from .safety import AUTO_SPEED_FRACTION
 
 __all__ = [
     "FramingError", "TrackSample", "SceneFraming", "FramingParams", "AxisSpeeds", "FramingOutput",
@@ -127,11 +144,19 @@ class FramingParams:
 
     x_max_mps: float = 0.5
     y_max_mps: float = 0.5
-    pan_max_rad_s: float = math.radians(30.0)
-    tilt_max_rad_s: float = math.radians(20.0)
-    saturation_distance: float = 0.12  # ROI distance (normalized) at which an axis reaches its balance speed
-    hysteresis: float = 0.3  # a moving axis stops this far (fraction of the ROI half-size) inside the ROI
+    pan_max_rad_s: float = math.radians(60.0)
+    tilt_max_rad_s: float = math.radians(40.0)
+    pan_gain: float = 3.0  # 1/s: pan rate per radian of angular distance to the ROI
+    tilt_gain: float = 3.0  # 1/s
+    truck_gain: float = 1.0  # m/s per radian of angular distance to the ROI (normal mode)
+    hysteresis: float = 0.3  # a moving axis aims this far inside the ROI (fraction of its half-size) …
+    stop_fraction: float = 0.8  # … and stops once it is this fraction of that margin inside
+    feed_forward_gain: float = 0.8  # × the presenter's angular rate fed forward (< 1: the rate estimate lags)
     max_extrapolation_s: float = 0.3  # latency compensation never extrapolates further
+    lookahead_s: float = 0.3  # an idle axis starts when the presenter would leave the ROI within this …
+    lookahead_rate_min: float = 0.12  # … faster than this (normalized units/s, well above the rate noise)
+    rate_min: float = 0.03  # normalized image units/s: slower presenter motion counts as standing
+    rate_tau_s: float = 0.15  # smoothing of the presenter's angular rate estimate
     angle_start_deg: float = 2.0  # hold-angle phase 2 starts beyond this viewing-angle error
     angle_stop_deg: float = 0.5  # ... and ends within this one
     angle_saturation_deg: float = 10.0  # viewing-angle error at which phase 2 trucks at full balance speed
@@ -171,24 +196,32 @@ def _wrap_deg(a: float) -> float:
 
 
 class _AxisDeadband:
-    """Hysteresis for one image axis: idle until outside [lo, hi]; moving until inside the inner band."""
+    """Deadband with hysteresis for one image axis (normalized coordinates).
+
+    Idle → moving when p leaves [lo, hi], or when the presenter's image motion (faster than
+    ``lookahead_rate_min``) would take it out within ``lookahead`` s. Moving: aim at [lo, hi] shrunk by ``margin``;
+    moving → idle once p is ``stop_fraction`` of that margin inside [lo, hi] and the presenter has
+    (nearly) stopped, so a walking presenter is followed instead of caught up with again and again.
+    """
 
     def __init__(self):
         self.moving = False
 
-    def error(self, p: float, lo: float, hi: float, hysteresis: float) -> float:
+    def error(self, p: float, lo: float, hi: float, hysteresis: float, stop_fraction: float,
+              rate: float, lookahead: float, lookahead_rate_min: float, rate_min: float) -> tuple[bool, float]:
+        """(moving, signed distance to the aim band); (False, 0) while idle."""
         if not self.moving:
-            e = p - min(max(p, lo), hi)
-            if e != 0.0:
-                self.moving = True
-            else:
-                return 0.0
+            ahead = p + rate * lookahead
+            leaving = abs(rate) > lookahead_rate_min and not lo <= ahead <= hi
+            if lo <= p <= hi and not leaving:
+                return False, 0.0
+            self.moving = True
         margin = hysteresis * (hi - lo) / 2.0
-        ilo, ihi = lo + margin, hi - margin
-        e = p - min(max(p, ilo), ihi)
-        if e == 0.0:
+        stop = stop_fraction * margin
+        if lo + stop <= p <= hi - stop and abs(rate) <= rate_min:
             self.moving = False
-        return e
+            return False, 0.0
+        return True, p - min(max(p, lo + margin), hi - margin)
 
 
 class FramingLaw:
@@ -204,39 +237,70 @@ class FramingLaw:
         self._h = _AxisDeadband()
         self._v = _AxisDeadband()
         self._restoring = False
+        self._w: tuple[float, float] = (0.0, 0.0)  # smoothed presenter angular rate (pan, tilt), rad/s
+        self._vimg: tuple[float, float] = (0.0, 0.0)  # smoothed image velocity, px/s
+        self._rate_stamp: float | None = None
+        self._tan_h = math.tan(math.radians(40.0) / 2.0)
 
     def set_scene(self, scene: SceneFraming) -> None:
         """A new scene is on air: its ROI, balance and mode apply from the next update."""
         self.scene = scene
         self._h, self._v = _AxisDeadband(), _AxisDeadband()
         self._restoring = False
+        self._w, self._vimg, self._rate_stamp = (0.0, 0.0), (0.0, 0.0), None
 
-    def predict_point(self, track: TrackSample, now: float) -> tuple[float, float]:
-        """Reference point extrapolated from the frame time to ``now`` (normalized)."""
+    def predict_point(self, track: TrackSample, now: float,
+                      velocity: tuple[float, float] | None = None) -> tuple[float, float]:
+        """Reference point extrapolated from the frame time to ``now`` (normalized), with the image
+        ``velocity`` (px/s; default the track's own)."""
+        vx, vy = (track.vx, track.vy) if velocity is None else velocity
         lag = min(max(now - track.stamp, 0.0), self.p.max_extrapolation_s)
-        return (track.x + track.vx * lag) / track.width, (track.y + track.vy * lag) / track.height
+        return (track.x + vx * lag) / track.width, (track.y + vy * lag) / track.height
 
-    def _speed(self, e: float, balance_pct: float, axis_max: float) -> float:
-        return abs(balance_pct) / 100.0 * axis_max * float(np.clip(e / self.p.saturation_distance, -1.0, 1.0))
+    def _smooth(self, track: TrackSample, camera_rates: tuple[float, float] | None) -> None:
+        """Once per new track: low-pass (time constant ``rate_tau_s``) the image velocity and the
+        presenter's angular rate, so neither extrapolation nor the start/stop decisions follow the
+        frame-to-frame noise of a velocity estimate."""
+        if track.stamp == self._rate_stamp:
+            return
+        tan_h = self._tan_h
+        # the presenter's own angular rate (pan CCW, tilt up positive) = his image rate + the camera's
+        # rate; unknown camera motion: the image rate alone (exact while the camera stands)
+        cam = camera_rates if camera_rates is not None else (0.0, 0.0)
+        w = (cam[0] - 2.0 * tan_h * track.vx / track.width, cam[1] - 2.0 * tan_h * track.vy / track.width)
+        a = 1.0 if self._rate_stamp is None else 1.0 - math.exp(
+            -max(track.stamp - self._rate_stamp, 0.0) / self.p.rate_tau_s)
+        self._w = (self._w[0] + a * (w[0] - self._w[0]), self._w[1] + a * (w[1] - self._w[1]))
+        self._vimg = (self._vimg[0] + a * (track.vx - self._vimg[0]), self._vimg[1] + a * (track.vy - self._vimg[1]))
+        self._rate_stamp = track.stamp
 
-    def _truck(self, speed_frac: float, right_floor: np.ndarray, scene: SceneFraming) -> tuple[float, float]:
-        """Sideways pivot velocity (world X, Y) for a signed fraction −1..1 of the balance-limited speed."""
-        bx, by = scene.balance["x"] / 100.0, scene.balance["y"] / 100.0
-        rx, ry = float(right_floor[0]), float(right_floor[1])
-        caps = []
-        if abs(rx) > 1e-6:
-            caps.append(abs(bx) * self.p.x_max_mps / abs(rx))
-        if abs(ry) > 1e-6:
-            caps.append(abs(by) * self.p.y_max_mps / abs(ry))
-        v = speed_frac * (min(caps) if caps else 0.0)
-        return math.copysign(1.0, bx) * v * rx if bx else 0.0, math.copysign(1.0, by) * v * ry if by else 0.0
+    def _truck_cap(self, right_floor: np.ndarray, scene: SceneFraming) -> float:
+        """Fastest sideways pivot speed (m/s along the camera's floor-projected right axis) whose world
+        X and Y components stay within their balance speeds."""
+        caps = [abs(scene.balance[k]) / 100.0 * vmax / abs(float(r))
+                for k, vmax, r in (("x", self.p.x_max_mps, right_floor[0]), ("y", self.p.y_max_mps, right_floor[1]))
+                if abs(float(r)) > 1e-6]
+        return min(caps) if caps else 0.0
 
-    def update(self, track: TrackSample | None, T_world_cam: np.ndarray, now: float,
-               presenter_world: np.ndarray | None = None) -> FramingOutput:
+    def _truck(self, speed: float, right_floor: np.ndarray, scene: SceneFraming) -> tuple[float, float]:
+        """World (X, Y) pivot velocity for ``speed`` m/s to the camera's right, clipped to the balance
+        caps; a negative X or Y balance reverses that component."""
+        cap = self._truck_cap(right_floor, scene)
+        v = float(np.clip(speed, -cap, cap))
+        return (math.copysign(1.0, scene.balance["x"]) * v * float(right_floor[0]),
+                math.copysign(1.0, scene.balance["y"]) * v * float(right_floor[1]))
+
+    def update(self, track: TrackSample | None, T_world_cam: np.ndarray, now: float, hfov_deg: float,
+               presenter_world: np.ndarray | None = None,
+               camera_rates: tuple[float, float] | None = None) -> FramingOutput:
         """Axis speeds for this cycle.
 
-        ``T_world_cam``: the camera's ``camera_optical`` pose in the world now. ``presenter_world``:
-        the overhead tracker's 3D position (optional; hold-angle mode uses its distance).
+        ``T_world_cam``: the camera's ``camera_optical`` pose in the world now; ``hfov_deg`` its zoom.
+        ``presenter_world``: the overhead tracker's 3D position (optional; hold-angle mode uses its
+        distance). ``camera_rates``: the camera's (pan, tilt) rates, rad/s (see
+        :meth:`MotionMapper.camera_rates`) at the track's frame time (the image velocity was measured
+        while the camera moved at those rates); with the track's image velocity they give the
+        presenter's angular rate, fed forward while an axis is moving. None: no feed-forward.
         """
         if self.scene is None:
             raise FramingError("no scene set: call set_scene() before update()")
@@ -244,34 +308,48 @@ class FramingLaw:
             return FramingOutput(AxisSpeeds(), "no_track", 0.0, (float("nan"), float("nan")), False)
         if track.width <= 0 or track.height <= 0 or not all(map(math.isfinite, (track.x, track.y, track.vx, track.vy))):
             raise FramingError(f"track with unusable values: {track}")
+        if not 0.0 < hfov_deg < 170.0:
+            raise FramingError(f"hfov_deg {hfov_deg}: need 0 < hfov < 170")
         s, p = self.scene, self.p
-        u, v = self.predict_point(track, now)
+        tan_h = self._tan_h = math.tan(math.radians(hfov_deg) / 2.0)
+        aspect = track.height / track.width
+        self._smooth(track, camera_rates)
+        w_pan, w_tilt = self._w
+        u, v = self.predict_point(track, now, self._vimg)
         x0, y0, x1, y1 = s.roi
         outer_x = u - min(max(u, x0), x1)
         outer_y = v - min(max(v, y0), y1)
         inside = outer_x == 0.0 and outer_y == 0.0
         framing_error = math.hypot(outer_x, outer_y * track.height / track.width)
-        ex = self._h.error(u, x0, x1, p.hysteresis)
-        ey = self._v.error(v, y0, y1, p.hysteresis)
+        rate_x = -w_pan / (2.0 * tan_h)  # as normalized image rates (x right, y down)
+        rate_y = -w_tilt / (2.0 * tan_h * aspect)
+        mx, ex = self._h.error(u, x0, x1, p.hysteresis, p.stop_fraction, rate_x, p.lookahead_s, p.lookahead_rate_min, p.rate_min)
+        my, ey = self._v.error(v, y0, y1, p.hysteresis, p.stop_fraction, rate_y, p.lookahead_s, p.lookahead_rate_min, p.rate_min)
+        # normalized image distances → angles (pinhole: both axes share the focal length)
+        ang_x = 2.0 * tan_h * ex  # ≈ radians near the image centre
+        ang_y = 2.0 * tan_h * aspect * ey
 
         R = np.asarray(T_world_cam, float)[:3, :3]
         right = R[:, 0].copy()
         right[2] = 0.0
         nr = np.linalg.norm(right)
         right = right / nr if nr > 1e-9 else np.zeros(3)
-        pan = -self._speed(ex, s.balance["pan"], p.pan_max_rad_s)  # presenter right of the ROI → turn right
-        tilt = -self._speed(ey, s.balance["tilt"], p.tilt_max_rad_s)  # presenter below → tilt down
+        pan_cap = abs(s.balance["pan"]) / 100.0 * p.pan_max_rad_s
+        tilt_cap = abs(s.balance["tilt"]) / 100.0 * p.tilt_max_rad_s
+        k = p.feed_forward_gain if camera_rates is not None else 0.0
+        ff_pan, ff_tilt = k * w_pan, k * w_tilt
+        pan = float(np.clip(ff_pan - p.pan_gain * ang_x, -pan_cap, pan_cap)) if mx else 0.0  # right of ROI → turn right
+        tilt = float(np.clip(ff_tilt - p.tilt_gain * ang_y, -tilt_cap, tilt_cap)) if my else 0.0  # below → tilt down
 
         if s.control_mode == "normal":
-            frac = float(np.clip(ex / p.saturation_distance, -1.0, 1.0))  # truck right moves him left
-            vx, vy = self._truck(frac, right, s)
-            phase = "framing" if (ex or ey) else "idle"
+            vx, vy = self._truck(p.truck_gain * ang_x, right, s) if mx else (0.0, 0.0)  # truck right moves him left
+            phase = "framing" if (mx or my) else "idle"
             return FramingOutput(AxisSpeeds(vx, vy, pan, tilt), phase, framing_error, (u, v), inside)
 
         # hold-angle mode
         target = s.viewing_angle_deg
         angle_err = 0.0 if target is None else _wrap_deg(freed_pan_deg(R[:, 2]) - target)
-        if ex or ey:  # phase 1: pan/tilt only until the presenter is back in the ROI
+        if mx or my:  # phase 1: pan/tilt only until the presenter is back in the ROI
             self._restoring = False
             return FramingOutput(AxisSpeeds(0.0, 0.0, pan, tilt), "pan_tilt", framing_error, (u, v), inside, angle_err)
         if target is None:
@@ -282,14 +360,15 @@ class FramingLaw:
             self._restoring = False
         if not self._restoring:
             return FramingOutput(AxisSpeeds(), "idle", framing_error, (u, v), inside, angle_err)
-        # phase 2: panned too far clockwise (angle_err > 0) → truck left, and vice versa
-        frac = -float(np.clip(angle_err / p.angle_saturation_deg, -1.0, 1.0))
-        vx, vy = self._truck(frac, right, s)
+        # phase 2: panned too far clockwise (angle_err > 0): the presenter stands to the camera's right
+        # of the wanted line of sight, so truck right (and vice versa)
+        frac = float(np.clip(angle_err / p.angle_saturation_deg, -1.0, 1.0))
+        vx, vy = self._truck(frac * self._truck_cap(right, s), right, s)
         cam = np.asarray(T_world_cam, float)[:3, 3]
         if presenter_world is not None:
             dist = float(np.linalg.norm((np.asarray(presenter_world, float) - cam)[:2]))
         else:
-            dist = 3.0  # no 3D: a typical studio distance; the ROI law on pan corrects the rest
+            dist = 3.0  # no 3D: a typical studio distance; the pan term of phase 1 corrects the rest
         v_right = vx * right[0] + vy * right[1]
         pan_ff = v_right / max(dist, 0.5)  # trucking right at v turns the line of sight left by v/D
         return FramingOutput(AxisSpeeds(vx, vy, pan_ff, 0.0), "restore_angle", framing_error, (u, v), inside, angle_err)
@@ -337,8 +416,11 @@ class ZoomFocusLaw:
         rate = float(np.clip(self.gain * e, -self.max_rate, self.max_rate)) if self._zooming else 0.0
         if rate < 0 and not presenter_inside_roi:
             rate = 0.0
-        t = math.tan(math.radians(hfov_deg) / 2.0) * math.exp(rate * dt)
-        hfov = float(np.clip(math.degrees(2.0 * math.atan(t)), *self.hfov_range))
+        if rate == 0.0:
+            hfov = hfov_deg  # exactly unchanged: no zoom creep inside the deadband
+        else:
+            t = math.tan(math.radians(hfov_deg) / 2.0) * math.exp(rate * dt)
+            hfov = float(np.clip(math.degrees(2.0 * math.atan(t)), *self.hfov_range))
         if scene.focus_mode == "fixed":
             focus = float(scene.focus_m)
         elif presenter_world is not None and camera_world is not None:
@@ -359,7 +441,7 @@ class MotionMapper:
     """
 
     def __init__(self, robot: K.RobotModel, base_T: np.ndarray, *, pivot: str = "flange",
-                 joint_weights: np.ndarray | None = None, speed_fraction: float = 0.3,
+                 joint_weights: np.ndarray | None = None, speed_fraction: float = AUTO_SPEED_FRACTION,
                  height_gain: float = 2.0, roll_gain: float = 2.0):
         self.m = robot
         self.base_T = np.asarray(base_T, float)
@@ -390,7 +472,20 @@ class MotionMapper:
         return np.concatenate([self.R_bw @ v_w, self.R_bw @ w_w])
 
     def joint_velocity(self, q: np.ndarray, axes: AxisSpeeds, z_ref: float | None = None) -> tuple[np.ndarray, float]:
-        """(dq rad/s, fraction of the requested motion delivered): the target for the trajectory."""
+        """(dq rad/s, fraction of the requested motion delivered): the target for the trajectory.
+
+        Zero axis speeds give exactly zero joint velocities (the height and horizon corrections act
+        only while the camera moves), so a presenter inside the ROI causes no motion at all.
+        """
+        if axes.is_zero():
+            return np.zeros(self.m.dof), 1.0
         tw = self.twist(q, axes, z_ref)
         return K.camera_twist_to_joint_velocity(
             self._capped, q, tw, frame=self.pivot, joint_weights=self.joint_weights)
+
+    def camera_rates(self, q: np.ndarray, dq: np.ndarray) -> tuple[float, float]:
+        """The camera's current (pan rate about world z, tilt rate about its horizontal axis), rad/s."""
+        J = K.jacobian(self.m, q, "camera_optical")
+        w_world = self.base_T[:3, :3] @ (J[3:] @ np.asarray(dq, float))
+        x_cam = (self.base_T @ K.fk(self.m, q)["camera_optical"])[:3, 0]
+        return float(w_world[2]), float(w_world @ x_cam)

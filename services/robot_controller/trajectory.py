@@ -11,8 +11,8 @@ stepped one cycle at a time:
   all joints arriving together (scene switches, look-at, home).
 - :meth:`JointTrajectory.step_stop` — jerk-limited deceleration to standstill, then hold (watchdog).
 - :meth:`JointTrajectory.step_brake` — e-stop: decelerate every joint at its max acceleration with the
-  jerk limit waived (a category-1 stop); from the automatic speed cap (0.3 × max speed, see
-  framing.MotionMapper) standstill is reached in 0.3 × v_max / a_max = 0.1 s.
+  jerk limit waived (a category-1 stop); from the automatic speed cap (0.27 × max speed, see
+  safety.AUTO_SPEED_FRACTION) standstill is reached in 0.27 · v_max / (0.95 · a_max) = 95 ms.
 
 Position limits (ruckig's velocity interface ignores them): every cycle each joint whose bound on
 the jerk-limited stopping distance (d(v) = v/2 · (v/a + a/j) after any acceleration towards the
@@ -30,7 +30,7 @@ import ruckig
 
 from robot_sim.kinematics import RobotModel
 
-__all__ = ["TrajectoryError", "JointSetpoint", "JointTrajectory", "stopping_distance", "safe_speed"]
+__all__ = ["TrajectoryError", "JointSetpoint", "JointTrajectory", "stopping_distance"]
 
 CYCLE_S = 0.004
 
@@ -54,13 +54,6 @@ def stopping_distance(v: np.ndarray, a: np.ndarray, j: np.ndarray) -> np.ndarray
     """Upper bound of the distance to stop from speed ``v`` (≥ 0) under acceleration and jerk limits."""
     v = np.abs(v)
     return v / 2.0 * (v / a + a / j)
-
-
-def safe_speed(d: np.ndarray, a: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """Largest speed whose :func:`stopping_distance` fits in ``d`` (≥ 0)."""
-    d = np.clip(d, 0.0, None)
-    b = a / (2.0 * j)
-    return a * (-b + np.sqrt(b * b + 2.0 * d / a))
 
 
 class JointTrajectory:
@@ -103,15 +96,19 @@ class JointTrajectory:
     def _brake_zone(self) -> tuple[np.ndarray, np.ndarray]:
         """Joints that must start braking now to stop before their upper / lower limit."""
         v, a = self.dq, self.ddq
-        # bound on the stop distance from (v, a): first let a positive (towards the limit)
-        # acceleration decay at the jerk limit, then stop from the speed reached
+        # bound on the stop distance from (v, a): first let an acceleration towards the limit decay
+        # at the jerk limit, then stop from the speed reached; evaluated for the worst state one cycle
+        # ahead (acceleration still rising at the jerk limit), since braking can only start next cycle
         out = []
+        dt, J = self.dt, self.j_max
         for sgn, room in ((1.0, self.upper - self.q), (-1.0, self.q - self.lower)):
             vs, as_ = np.clip(sgn * v, 0.0, None), np.clip(sgn * a, 0.0, None)
+            vs = vs + as_ * dt + J * dt * dt / 2.0
+            as_ = np.minimum(as_ + J * dt, self.a_max)
             t1 = as_ / self.j_max
             v1 = vs + as_ * as_ / (2.0 * self.j_max)
             d = v1 * t1 + stopping_distance(v1, self.a_max, self.j_max) + 2.0 * vs * self.dt
-            out.append((sgn * v > 0) & (d >= room))
+            out.append(((sgn * v > 0) | (sgn * a > 0)) & (d >= room))
         return out[0], out[1]
 
     def _run(self) -> tuple[bool, bool]:

@@ -1,0 +1,300 @@
+"""ROI framing law (services/robot_controller/framing.py): deadband, balance speeds, hold-angle
+phases, latency compensation, zoom/focus, and closed loops through the real kinematics and ruckig.
+
+The closed loops use a pinhole camera on the robot's own forward kinematics as the "tracker": the
+presenter's neck point is projected every 40 ms (25 Hz) and delivered after a latency; no
+simulator is needed for the algorithm (STYLE.md §2).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from robot_sim import kinematics as K
+from services.robot_controller import framing as F
+from services.robot_controller.trajectory import CYCLE_S, JointTrajectory
+
+W, H = 640, 480
+BASES = {"RX160L": ((-1.0, -3.6, 0.0), 90.0), "RX90": ((1.4, -3.0, 0.6), 90.0)}  # deploy/studio.yaml
+
+
+def _track(u: float, v: float, vx: float = 0.0, vy: float = 0.0, stamp: float = 0.0, h: float = 80.0):
+    return F.TrackSample(x=u * W, y=v * H, h=h, vx=vx, vy=vy, stamp=stamp, width=W, height=H)
+
+
+def _home_camera(name="RX160L"):
+    m = K.model(name)
+    base_T = K.base_transform(*BASES[name])
+    return m, base_T, base_T @ K.fk(m, m.home_q)["camera_optical"]
+
+
+class Loop:
+    """Robot + trajectory + framing law + zoom law, with a pinhole 'tracker' of a scripted presenter."""
+
+    def __init__(self, name: str, scene: F.SceneFraming, presenter, *, latency=0.08, noise_px=0.0,
+                 hfov=40.0, seed=0, params=F.FramingParams()):
+        self.m = K.model(name)
+        self.base_T = K.base_transform(*BASES[name])
+        self.scene, self.presenter = scene, presenter
+        self.law = F.FramingLaw(params)
+        self.law.set_scene(scene)
+        self.zoom = F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0))
+        self.mapper = F.MotionMapper(self.m, self.base_T)
+        self.traj = JointTrajectory(self.m)
+        self.traj.reset(self.m.home_q)
+        self.z_ref = (self.base_T @ K.fk(self.m, self.m.home_q)["flange"])[2, 3]
+        self.latency, self.noise, self.hfov = latency, noise_px, hfov
+        self.rng = np.random.default_rng(seed)
+        self.pending, self.track, self.prev = [], None, None
+        self.t = 0.0
+        self.frames = []  # (t, u, v, inside) per camera frame
+        self.cycles = []  # (t, phase, axes, dq)
+
+    def camera(self) -> np.ndarray:
+        return self.base_T @ K.fk(self.m, self.traj.q)["camera_optical"]
+
+    def _shoot(self, Tc):
+        P = self.presenter(self.t)
+        Xc = np.linalg.inv(Tc) @ np.append(P, 1.0)
+        f = (W / 2) / math.tan(math.radians(self.hfov) / 2)
+        x = f * Xc[0] / Xc[2] + W / 2 + self.rng.normal(0, self.noise) if self.noise else f * Xc[0] / Xc[2] + W / 2
+        y = f * Xc[1] / Xc[2] + H / 2 + (self.rng.normal(0, self.noise) if self.noise else 0.0)
+        vx, vy = ((x - self.prev[0]) * 25.0, (y - self.prev[1]) * 25.0) if self.prev else (0.0, 0.0)
+        self.prev = (x, y)
+        x0, y0, x1, y1 = self.scene.roi
+        self.frames.append((self.t, x / W, y / H, x0 <= x / W <= x1 and y0 <= y / H <= y1))
+        tr = F.TrackSample(x, y, f * 0.27 / Xc[2], vx, vy, self.t, W, H)
+        self.pending.append((self.t + self.latency, tr, self.mapper.camera_rates(self.traj.q, self.traj.dq)))
+
+    def run(self, seconds: float):
+        n = int(round(seconds / CYCLE_S))
+        for _ in range(n):
+            Tc = self.camera()
+            if round(self.t / CYCLE_S) % 10 == 0:  # 25 Hz frames
+                self._shoot(Tc)
+            while self.pending and self.pending[0][0] <= self.t + 1e-9:
+                _, self.track, self.rates = self.pending.pop(0)
+            if self.track is None:
+                self.traj.step_stop()
+            else:
+                out = self.law.update(self.track, Tc, self.t, self.hfov, self.presenter(self.t), self.rates)
+                zo = self.zoom.update(self.track, self.scene, self.hfov, CYCLE_S, Tc[:3, 3],
+                                      self.presenter(self.t), out.inside_roi)
+                self.hfov = zo.hfov_deg
+                dq, _ = self.mapper.joint_velocity(self.traj.q, out.axes, self.z_ref)
+                self.traj.step_velocity(dq)
+                self.cycles.append((self.t, out.phase, out.axes, dq.copy(), out.viewing_angle_error_deg))
+            self.t += CYCLE_S
+        return self
+
+
+def _presenter_at_image_point(name: str, u: float, v: float, dist: float = 3.5) -> np.ndarray:
+    """A world point that projects to normalized (u, v) of the home camera at 40° hfov."""
+    _, _, Tc = _home_camera(name)
+    f = (W / 2) / math.tan(math.radians(40.0) / 2)
+    ray = np.array([(u * W - W / 2) / f, (v * H - H / 2) / f, 1.0])
+    return (Tc @ np.append(ray * dist, 1.0))[:3]
+
+
+# ------------------------------------------------------------------------------------ deadband
+
+@pytest.mark.parametrize("name", ["RX160L", "RX90"])
+def test_still_presenter_inside_roi_causes_no_motion(name):
+    scene = F.SceneFraming(roi=(0.35, 0.3, 0.65, 0.6), target_height=80 / H)
+    P = _presenter_at_image_point(name, 0.5, 0.45)
+    loop = Loop(name, scene, lambda t: P, noise_px=1.5).run(4.0)
+    assert all(phase == "idle" for _, phase, *_ in loop.cycles)
+    assert all(np.all(dq == 0.0) for *_, dq, _ in loop.cycles)
+    np.testing.assert_array_equal(loop.traj.q, loop.m.home_q)
+
+
+def test_presenter_outside_roi_is_framed_then_motion_stops_without_hunting():
+    scene = F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.17)
+    P = _presenter_at_image_point("RX160L", 0.85, 0.7)  # right of and below the ROI
+    loop = Loop("RX160L", scene, lambda t: P, noise_px=1.5).run(8.0)
+    inside_from = next(t for t, u, v, ins in loop.frames if ins)
+    assert inside_from < 2.0
+    assert all(ins for t, u, v, ins in loop.frames if t > inside_from + 0.5)  # stays in the ROI
+    moving = [np.any(dq != 0.0) for *_, dq, _ in loop.cycles]
+    starts = sum(1 for a, b in zip(moving, moving[1:]) if b and not a)
+    assert starts <= 2, f"the camera restarted {starts} times: hunting"
+    assert not any(moving[-int(3.0 / CYCLE_S):]), "still moving 5 s after the presenter stopped"
+
+
+# --------------------------------------------------------------------------- balance speeds
+
+def test_speed_proportional_to_distance_and_limited_by_balance():
+    _, _, Tc = _home_camera()
+    p = F.FramingParams()
+
+    def pan_at(u, balance=50.0):
+        law = F.FramingLaw(p)
+        law.set_scene(F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2,
+                                     balance={"x": 50, "y": 50, "pan": balance, "tilt": 50}))
+        return law.update(_track(u, 0.45), Tc, 0.0, 40.0).axes.pan
+
+    aim = 0.6 - p.hysteresis * 0.1  # a moving axis aims inside the ROI edge
+    d1, d2 = 0.62 - aim, 0.64 - aim
+    assert pan_at(0.64) / pan_at(0.62) == pytest.approx(d2 / d1, rel=0.02)  # proportional
+    assert pan_at(0.62) < 0  # presenter right of the ROI: turn right (clockwise)
+    assert pan_at(0.99) == pytest.approx(-0.5 * p.pan_max_rad_s)  # capped at the 50 % balance speed
+    assert pan_at(0.99, balance=20.0) == pytest.approx(-0.2 * p.pan_max_rad_s)
+    assert pan_at(0.99, balance=0.0) == 0.0
+    assert pan_at(0.5) == 0.0  # inside: exactly zero
+
+
+def test_truck_direction_caps_and_signed_balance():
+    _, _, Tc = _home_camera()  # looks along world +Y: its right is world +X
+    p = F.FramingParams()
+    for bx, sign in ((50.0, 1.0), (-50.0, -1.0)):
+        law = F.FramingLaw(p)
+        law.set_scene(F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2,
+                                     balance={"x": bx, "y": 50, "pan": 50, "tilt": 50}))
+        a = law.update(_track(0.99, 0.45), Tc, 0.0, 40.0).axes
+        assert sign * a.x > 0  # truck right (world +X), reversed by a negative balance
+        assert abs(a.x) <= 0.5 * p.x_max_mps + 1e-12
+        assert abs(a.y) < 1e-9
+    law = F.FramingLaw(p)
+    law.set_scene(F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2))
+    a = law.update(_track(0.5, 0.9), Tc, 0.0, 40.0).axes  # below the ROI
+    assert a.tilt < 0 and a.pan == 0.0 and a.x == 0.0  # tilt down only
+
+
+def test_scene_validation_names_the_bad_field():
+    with pytest.raises(F.FramingError, match="roi"):
+        F.SceneFraming(roi=(0.6, 0.3, 0.4, 0.6), target_height=0.2)
+    with pytest.raises(F.FramingError, match="balance.pan"):
+        F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2,
+                       balance={"x": 50, "y": 50, "pan": 150, "tilt": 50})
+    with pytest.raises(F.FramingError, match="set_scene"):
+        F.FramingLaw().update(_track(0.5, 0.5), np.eye(4), 0.0, 40.0)
+
+
+# --------------------------------------------------------------------- latency compensation
+
+def test_latency_compensation_extrapolates_the_track_to_now():
+    law = F.FramingLaw()
+    tr = _track(0.5, 0.5, vx=64.0, vy=-48.0, stamp=10.0)  # 0.1 image width and height per s
+    assert law.predict_point(tr, 10.2) == pytest.approx((0.52, 0.48))
+    assert law.predict_point(tr, 9.0) == pytest.approx((0.5, 0.5))  # never backwards
+    assert law.predict_point(tr, 15.0) == pytest.approx((0.53, 0.47))  # capped at 0.3 s
+
+
+# --------------------------------------------------------------------------- hold-angle mode
+
+def test_hold_angle_phases_closed_loop():
+    """Phase 1 pan/tilt only until framed; phase 2 trucks to the scene's viewing angle while the
+    presenter stays framed; then idle at the viewing angle."""
+    scene = F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.17, control_mode="hold_angle",
+                           viewing_angle_deg=0.0)
+    P = np.array([-0.35, 0.4, 1.5])  # 0.65 m right of the home camera's line of sight
+    loop = Loop("RX160L", scene, lambda t: P).run(12.0)
+    phases = [ph for _, ph, *_ in loop.cycles]
+    order = [ph for i, ph in enumerate(phases) if i == 0 or ph != phases[i - 1]]
+    assert order[0] == "pan_tilt"
+    assert "restore_angle" in order and order.index("restore_angle") > 0
+    assert order[-1] == "idle"
+    for _, ph, axes, _, _ in loop.cycles:
+        if ph == "pan_tilt":
+            assert axes.x == 0.0 and axes.y == 0.0  # phase 1: no translation
+    restore_t = [t for t, ph, *_ in loop.cycles if ph == "restore_angle"]
+    framed = [ins for t, u, v, ins in loop.frames if restore_t[0] <= t <= restore_t[-1]]
+    assert np.mean(framed) >= 0.95  # phase 2 keeps the framing
+    final_err = loop.cycles[-1][4]
+    assert abs(final_err) < 1.0
+    pan_now = F.freed_pan_deg(loop.camera()[:3, 2])
+    assert abs(pan_now - 0.0) < 1.0
+    assert loop.frames[-1][3]  # and the presenter is in the ROI
+
+
+def test_hold_angle_open_loop_phase_selection():
+    _, _, Tc = _home_camera()  # FreeD pan 0
+    law = F.FramingLaw()
+    law.set_scene(F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2, control_mode="hold_angle",
+                                 viewing_angle_deg=-10.0))  # wants the camera 10° further left
+    out = law.update(_track(0.9, 0.45), Tc, 0.0, 40.0)
+    assert out.phase == "pan_tilt" and out.axes.x == 0.0 and out.axes.y == 0.0 and out.axes.pan < 0
+    law.set_scene(law.scene)
+    out = law.update(_track(0.5, 0.45), Tc, 0.0, 40.0, presenter_world=Tc[:3, 3] + [0, 3.0, 0])
+    assert out.phase == "restore_angle"
+    assert out.viewing_angle_error_deg == pytest.approx(10.0)
+    assert out.axes.x > 0  # presenter right of the wanted line of sight: truck right
+    assert out.axes.pan == pytest.approx(out.axes.x / 3.0)  # feed-forward keeps him in frame
+
+
+# -------------------------------------------------------------------------------- zoom, focus
+
+def test_zoom_holds_height_and_focus_follows_distance():
+    scene = F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2)
+    zf = F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0), head_shoulder_m=0.27)
+    big = _track(0.5, 0.45, h=0.3 * H)
+    out = zf.update(big, scene, 30.0, 0.1)
+    assert out.hfov_deg > 30.0 and out.height_error == pytest.approx(0.5)  # too big: zoom out
+    zf.reset()
+    small = _track(0.5, 0.45, h=0.1 * H)
+    assert zf.update(small, scene, 30.0, 0.1, presenter_inside_roi=True).hfov_deg < 30.0  # zoom in
+    zf.reset()
+    assert zf.update(small, scene, 30.0, 0.1, presenter_inside_roi=False).hfov_deg == 30.0  # not while out
+    zf.reset()
+    near = _track(0.5, 0.45, h=0.203 * H)
+    assert zf.update(near, scene, 30.0, 0.1).hfov_deg == 30.0  # within the deadband
+    # focus from h: D = f · 0.27 m / h
+    f = (W / 2) / math.tan(math.radians(30.0) / 2)
+    assert zf.update(near, scene, 30.0, 0.1).focus_m == pytest.approx(f * 0.27 / (0.203 * H))
+    # focus from the overhead 3D position when there is one
+    assert zf.update(near, scene, 30.0, 0.1, np.zeros(3), np.array([3.0, 4.0, 0.0])).focus_m == pytest.approx(5.0)
+    fixed = F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2, focus_mode="fixed", focus_m=4.0)
+    assert zf.update(near, fixed, 30.0, 0.1).focus_m == 4.0
+
+
+def test_zoom_closed_loop_reaches_target_height():
+    scene = F.SceneFraming(roi=(0.35, 0.3, 0.65, 0.6), target_height=0.25)
+    P = _presenter_at_image_point("RX90", 0.5, 0.45, dist=3.0)
+    loop = Loop("RX90", scene, lambda t: P).run(5.0)
+    f = (W / 2) / math.tan(math.radians(loop.hfov) / 2)
+    Xc = np.linalg.inv(loop.camera()) @ np.append(P, 1.0)
+    h_frac = f * 0.27 / Xc[2] / H
+    assert h_frac == pytest.approx(0.25, rel=0.06)
+
+
+# --------------------------------------------------------------------------------- the mapper
+
+def test_rx160l_pan_and_tilt_come_from_the_head():
+    m, base_T, _ = _home_camera("RX160L")
+    mapper = F.MotionMapper(m, base_T)
+    z_ref = (base_T @ K.fk(m, m.home_q)["flange"])[2, 3]
+    for axes, head_joint in ((F.AxisSpeeds(pan=0.3), 4), (F.AxisSpeeds(tilt=0.2), 5)):
+        dq, scale = mapper.joint_velocity(m.home_q, axes, z_ref)
+        assert scale == 1.0
+        assert abs(dq[head_joint]) > 10 * np.max(np.abs(dq[:3]))
+        pan, tilt = mapper.camera_rates(m.home_q, dq)
+        assert pan == pytest.approx(axes.pan, abs=1e-3) and tilt == pytest.approx(axes.tilt, abs=1e-3)
+    dq, _ = mapper.joint_velocity(m.home_q, F.AxisSpeeds(), z_ref)
+    assert np.all(dq == 0.0)
+
+
+def test_mapper_caps_joint_speeds_for_the_estop_budget():
+    m, base_T, _ = _home_camera("RX90")
+    mapper = F.MotionMapper(m, base_T, speed_fraction=0.27)
+    dq, scale = mapper.joint_velocity(m.home_q, F.AxisSpeeds(x=3.0, pan=5.0))
+    assert np.all(np.abs(dq) <= 0.27 * m.max_speed + 1e-12) and scale < 1.0
+
+
+# ------------------------------------------------------------------------ walking presenter
+
+@pytest.mark.parametrize("name", ["RX160L", "RX90"])
+def test_walking_presenter_stays_in_the_left_third(name):
+    """Presenter walks 1.5 m across at 0.6 m/s and back; ROI = left third; 80 ms tracker latency."""
+    scene = F.SceneFraming(roi=(0.0, 0.25, 1 / 3, 0.55), target_height=0.2)
+    start = _presenter_at_image_point(name, 0.17, 0.4, dist=3.5)
+
+    def presenter(t):
+        s = 0.0 if t < 3.0 else min(0.6 * (t - 3.0), 1.5) - max(0.0, 0.6 * (t - 7.0))
+        return start + np.array([max(s, 0.0), 0.0, 0.0])
+
+    loop = Loop(name, scene, presenter, noise_px=1.0).run(12.0)
+    held = [ins for t, u, v, ins in loop.frames if t > 2.0]
+    assert np.mean(held) >= 0.95
+    assert max(np.max(np.abs(dq) / loop.m.max_speed) for *_, dq, _ in loop.cycles) <= 0.27 + 1e-9
