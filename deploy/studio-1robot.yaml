@@ -51,17 +51,17 @@ presenter:
   trousers_rgb: [0.15, 0.15, 0.18]
 rundown_file: deploy/rundowns/sample_show_1cam.yaml
 data_dir: data
-sim: {scenario: greenwall_walk, lockstep: false, renderer: auto, seed: 0, loop: true}
+sim: {scenario: demo_show, lockstep: false, renderer: auto, seed: 0, loop: true}
 api: {host: 127.0.0.1, port: 8000}
 services:
 - {name: sim, kind: sim}
 - name: tracker_cam1
   kind: person_tracker
   params: {camera: cam1}
-- {name: overhead, kind: overhead_tracker}
+- {name: overhead, kind: overhead_tracker, params: {learn_at: [0.0, 0.5, 0.0]}}
 - {name: handover, kind: handover}
 - name: controller_rx160l
   kind: robot_controller
   params: {robot: rx160l}
-- {name: rundown, kind: rundown}
+- {name: rundown, kind: rundown, params: {take_first: true}}
 - {name: api, kind: api}

@@ -94,7 +94,7 @@ presenter:
   trousers_rgb: [0.15, 0.15, 0.18]
 rundown_file: deploy/rundowns/sample_show_4cams.yaml
 data_dir: data
-sim: {scenario: greenwall_walk, lockstep: false, renderer: auto, seed: 0, loop: true}
+sim: {scenario: demo_show, lockstep: false, renderer: auto, seed: 0, loop: true}
 api: {host: 127.0.0.1, port: 8000}
 services:
 - {name: sim, kind: sim}
@@ -104,7 +104,7 @@ services:
 - name: tracker_cam2
   kind: person_tracker
   params: {camera: cam2}
-- {name: overhead, kind: overhead_tracker}
+- {name: overhead, kind: overhead_tracker, params: {learn_at: [0.0, 0.5, 0.0]}}
 - {name: handover, kind: handover}
 - name: controller_rx160l
   kind: robot_controller
@@ -124,5 +124,5 @@ services:
 - name: controller_rx90_b
   kind: robot_controller
   params: {robot: rx90_b}
-- {name: rundown, kind: rundown}
+- {name: rundown, kind: rundown, params: {take_first: true}}
 - {name: api, kind: api}

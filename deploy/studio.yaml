@@ -48,16 +48,16 @@ presenter:
 
 rundown_file: deploy/rundowns/sample_show.yaml
 data_dir: data
-sim: {scenario: greenwall_walk, lockstep: false, renderer: auto, seed: 0, loop: true}
+sim: {scenario: demo_show, lockstep: false, renderer: auto, seed: 0, loop: true}
 api: {host: 127.0.0.1, port: 8000}
 
 services:
   - {name: sim, kind: sim}
   - {name: tracker_cam1, kind: person_tracker, params: {camera: cam1}}
   - {name: tracker_cam2, kind: person_tracker, params: {camera: cam2}}
-  - {name: overhead, kind: overhead_tracker}
+  - {name: overhead, kind: overhead_tracker, params: {learn_at: [0.0, 0.5, 0.0]}}  # where the presenter opens the show
   - {name: handover, kind: handover}
   - {name: controller_rx160l, kind: robot_controller, params: {robot: rx160l}}
   - {name: controller_rx90, kind: robot_controller, params: {robot: rx90}}
-  - {name: rundown, kind: rundown}
+  - {name: rundown, kind: rundown, params: {take_first: true}}
   - {name: api, kind: api}
