@@ -99,3 +99,12 @@ def test_invalid_likelihood_counts_as_zero(bad):
 def test_bad_parameters_are_refused(kw):
     with pytest.raises(ValueError):
         LossParams(**kw)
+
+
+def test_mark_lost_keeps_the_reference_or_relearns_when_there_is_none():
+    t = LossTest(LossParams(init_frames=1, recover_pct=60.0))
+    t.mark_lost()  # nothing learned yet: a fresh initialisation
+    assert not t.lost and t.update(0.8).initializing
+    t.mark_lost()
+    assert t.lost and t.p_ref == pytest.approx(0.8)
+    assert t.update(0.3).lost and not t.update(0.7).lost

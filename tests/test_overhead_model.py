@@ -101,6 +101,21 @@ def test_frame_bins_crop_equals_full_conversion(cams):
     proj = app.project_samples(cams, off, states)
     assert np.array_equal(app.box_histograms(lazy, proj), app.box_histograms(full, proj))
     assert lazy[0].rect != (0, 0, 640, 480)  # only the region the particles see was converted
+    x0, y0, x1, y1 = lazy[0].rect
+    valid = proj.flat[0][proj.flat[0] >= 0]
+    assert np.all((valid % 640 >= x0) & (valid % 640 < x1) & (valid // 640 >= y0) & (valid // 640 < y1))
+
+
+def test_projected_samples_land_on_the_cv2_pixel(cams):
+    off = app.box_sample_offsets((0.5, 0.35, 1.75), (2, 2, 3))
+    states = np.array([[0.3, -0.2, 0.0], [-1.0, 1.0, 0.1]])
+    proj = app.project_samples(cams, off, states)
+    for c, cam in enumerate(cams):
+        pts = (states[:, None, :] + off[None]).reshape(-1, 3)
+        ref, _ = cv2.projectPoints(pts, np.array(cam.rvec), np.array(cam.tvec), cam.K, None)  # undistorted
+        uv = np.floor(ref.reshape(-1, 2) + 0.5).astype(int)  # nearest pixel centre
+        flat = proj.flat[c].ravel()
+        assert np.array_equal(flat, uv[:, 1] * cam.width + uv[:, 0])
 
 
 def test_undistortion_lets_pinhole_samples_hit_the_distorted_pixel():
@@ -115,11 +130,11 @@ def test_undistortion_lets_pinhole_samples_hit_the_distorted_pixel():
     img[v - 4:v + 5, u - 4:u + 5] = (255, 0, 0)
     fb = app.prepare([img], [cam], app.undistort_maps([cam]))[0]
     proj = app.project_samples([cam], np.zeros((1, 3)), world)
-    got = fb.lookup(proj.u[0], proj.v[0], proj.ok[0])[0, 0]
+    got = fb.lookup(proj.flat[0], proj.rects[0])[0, 0]
     assert got == app.hs_bins(img)[v, u]
     # without undistortion the pinhole sample misses the marker
     fb0 = app.prepare([img], [cam])[0]
-    assert fb0.lookup(proj.u[0], proj.v[0], proj.ok[0])[0, 0] != got
+    assert fb0.lookup(proj.flat[0], proj.rects[0])[0, 0] != got
 
 
 def test_particle_filter_converges_on_a_static_likelihood_peak():
@@ -158,3 +173,40 @@ def test_zero_likelihoods_leave_uniform_weights():
         pf.update(np.ones(5))
     with pytest.raises(ValueError):
         ParticleFilterParams(particles=0)
+
+
+def test_boxes_partly_outside_the_image_get_bounds_tested_samples(cams):
+    cam = cams[0]
+    off = app.box_sample_offsets((0.5, 0.35, 1.75))
+    # walk a box towards and past the image border: every sample index must be −1 or in the image
+    states = np.c_[np.linspace(-6, 6, 400), np.full(400, 0.2), np.zeros(400)]
+    proj = app.project_samples([cam], off, states)
+    f = proj.flat[0]
+    assert np.all((f == -1) | ((f >= 0) & (f < cam.width * cam.height)))
+    pts = (states[:, None, :] + off[None]).reshape(-1, 3)
+    uv, front = cam.project(pts, distort=False)  # frames are undistorted before lookup
+    u, v = np.floor(uv[:, 0] + 0.5), np.floor(uv[:, 1] + 0.5)
+    inside = front & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+    got = f.ravel() >= 0
+    # identical except samples within one pixel left of/above the border (documented truncation)
+    edge = (uv[:, 0] > -1.5) & (uv[:, 0] < 0.5) | (uv[:, 1] > -1.5) & (uv[:, 1] < 0.5)
+    assert np.array_equal(got[~edge], inside[~edge])
+    assert (~got).any() and got.any()
+
+
+def test_mog2_background_subtraction_masks_the_static_set(cams):
+    """Optional pre-processing (Sec. III-D 1): after learning the empty set, only the presenter is
+    foreground, and background pixels fall into OTHER_BIN before the histogram."""
+    from services.overhead_tracker.synthetic import Person, SyntheticStudio
+
+    studio = SyntheticStudio(cams[:1], seed=7, noise_std=2.0)
+    bg = app.BackgroundSubtraction(history=20)
+    for _ in range(15):
+        bg.apply(0, studio.render([])[0])
+    img = studio.render([Person(0.3, 0.1)])[0]
+    mask = bg.apply(0, img, learning_rate=0.0)
+    person = np.any(img != studio.background[0], axis=2) & (np.abs(img.astype(int) - studio.background[0]).sum(axis=2) > 60)
+    assert mask[person].mean() > 0.8  # the presenter is foreground
+    assert mask[~person].mean() < 0.02  # the set is not
+    bins = app.hs_bins(img, mask)
+    assert np.all(bins[mask == 0] == app.OTHER_BIN)

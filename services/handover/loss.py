@@ -88,6 +88,14 @@ class LossTest:
         if self.p_ref <= 0:
             self._init_left = self.params.init_frames
 
+    def mark_lost(self) -> None:
+        """The owner knows the target is lost (e.g. a global re-search was started); P_ref kept."""
+        if self.p_ref <= 0:
+            self.reset()
+            return
+        self.lost = True
+        self._low = self._high = 0
+
     @property
     def p_min(self) -> float:
         return self.params.p_min_pct / 100.0 * self.p_ref

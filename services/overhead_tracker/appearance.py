@@ -107,45 +107,71 @@ def box_sample_offsets(box_m, grid=(4, 3, 10)) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Projection:
-    """Integer pixel (u, v) of every box sample, shape (C, N, S); ``ok`` False outside/behind."""
+    """Flat pixel index (v·W + u) of every box sample, (C, N, S) int32, −1 outside/behind; and per
+    camera the pixel rectangle (x0, y0, x1, y1) that holds every valid sample."""
 
-    u: np.ndarray
-    v: np.ndarray
-    ok: np.ndarray
+    flat: np.ndarray
+    rects: list[tuple[int, int, int, int]]
+
+
+def _corners(offsets: np.ndarray) -> np.ndarray:
+    lo, hi = offsets.min(axis=0), offsets.max(axis=0)
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
 
 
 def project_samples(cameras: list[PinholeCamera], offsets: np.ndarray, states: np.ndarray) -> Projection:
     """Pixel of each sample of each hypothesis' box in each camera.
 
     The state is a pure translation, so camera coordinates split into a per-particle and a
-    per-sample term (R·(s + o) + t = (R·s + t) + R·o): one broadcast add, no matrix product on
-    the N×S grid. Projection is undistorted pinhole: frames are undistorted by :class:`FrameBins`.
+    per-sample term (R·(s + o) + t = (R·s + t) + R·o), and so does the numerator of the pinhole
+    projection (fx·X + cx·Z): per camera, broadcast adds, one reciprocal and two multiplies on
+    the N×S grid, no matrix product. The 8 corners of each box (N×8, cheap) give the rectangle
+    holding every sample (their convex hull contains the samples). Pixels are truncated to integers
+    after +0.5 (pixel centres at integers); a sample less than one pixel left of/above the image
+    counts as the border pixel. Projection is undistorted pinhole: frames are undistorted by
+    :class:`FrameBins`.
     """
     states = np.asarray(states, np.float64).reshape(-1, 3)
-    shape = (len(cameras), states.shape[0], offsets.shape[0])
-    U = np.empty(shape, np.int32)
-    V = np.empty(shape, np.int32)
-    OK = np.empty(shape, bool)
+    N, S = states.shape[0], offsets.shape[0]
+    flat = np.empty((len(cameras), N, S), np.int32)
+    rects = []
+    corners = _corners(offsets)
     for c, cam in enumerate(cameras):  # C is 2: a loop over cameras, never over particles
-        a = (offsets @ cam.R.T).astype(np.float32)  # (S, 3)
-        b = (states @ cam.R.T + cam.t).astype(np.float32)  # (N, 3)
+        W, H = cam.width, cam.height
+        P = np.array([[cam.fx, 0, cam.cx + 0.5], [0, cam.fy, cam.cy + 0.5], [0, 0, 1.0]]) @ cam.R
+        pt = np.array([cam.fx * cam.t[0] + (cam.cx + 0.5) * cam.t[2],
+                       cam.fy * cam.t[1] + (cam.cy + 0.5) * cam.t[2], cam.t[2]])
+        a = (offsets @ P.T).astype(np.float32)  # (S, 3): per-sample numerators and depth
+        b64 = states @ P.T + pt  # (N, 3): per-particle terms
+        b = b64.astype(np.float32)
         z = b[:, 2:3] + a[:, 2]
-        inv = np.float32(1.0) / np.maximum(z, np.float32(1e-2))
-        u = (b[:, 0:1] + a[:, 0]) * inv * np.float32(cam.fx) + np.float32(cam.cx + 0.5)
-        v = (b[:, 1:2] + a[:, 1]) * inv * np.float32(cam.fy) + np.float32(cam.cy + 0.5)
-        OK[c] = (z > 1e-2) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
-        U[c] = u
-        V[c] = v
-    return Projection(U, V, OK)
+        inv = np.float32(1.0) / z
+        ui = ((b[:, 0:1] + a[:, 0]) * inv).astype(np.int32)
+        vi = ((b[:, 1:2] + a[:, 1]) * inv).astype(np.int32)
+        ok = (ui.view(np.uint32) < W) & (vi.view(np.uint32) < H) & (z > 1e-2)  # negative → huge unsigned
+        f = flat[c]
+        np.multiply(vi, np.int32(W), out=f)
+        f += ui
+        np.copyto(f, -1, where=~ok)
+        pc = b64[:, None, :] + corners @ P.T  # (N, 8, 3) box corners
+        zc = pc[..., 2]
+        if not np.all(zc > 1e-2):
+            rects.append((0, 0, W, H))
+            continue
+        uc, vc = pc[..., 0] / zc, pc[..., 1] / zc
+        rects.append((int(np.clip(np.floor(uc.min()), 0, W)), int(np.clip(np.floor(vc.min()), 0, H)),
+                      int(np.clip(np.floor(uc.max()) + 1, 0, W)), int(np.clip(np.floor(vc.max()) + 1, 0, H))))
+    return Projection(flat, rects)
 
 
 class FrameBins:
     """H–S bins of one camera frame, computed lazily over the region the hypotheses look at.
 
-    Converting only the bounding rectangle of the projected samples (grown when a later lookup
-    needs more) keeps the per-frame cost proportional to where the particles are, not to the
-    image size. Lens distortion is removed by remapping the crop (``cv2.remap`` with the
-    camera's undistortion maps), so projections are plain pinhole.
+    Bins live in a full-size flat buffer (plus one trailing OTHER_BIN for index −1), but only the
+    rectangles that projections need are converted (grown when a later lookup needs more), so
+    the per-frame cost follows where the particles are, not the image size. Lens distortion is
+    removed by remapping the crop (``cv2.remap`` with the camera's undistortion maps), so
+    projections are plain pinhole.
     """
 
     def __init__(self, image: np.ndarray, camera: PinholeCamera, undistort_map=None,
@@ -158,9 +184,8 @@ class FrameBins:
         if foreground is not None and foreground.shape != image.shape[:2]:
             raise ValueError(f"camera {camera.id}: foreground mask {foreground.shape} does not match the image")
         self.image, self.camera, self.map, self.foreground, self.bgr = image, camera, undistort_map, foreground, bgr
-        self.rect = (0, 0, 0, 0)  # x0, y0, x1, y1 (exclusive) of the converted crop
-        self.bins = np.zeros((0, 0), np.uint8)
-        self._flat = np.full(1, OTHER_BIN, np.uint8)
+        self.rect = (0, 0, 0, 0)  # x0, y0, x1, y1 (exclusive) of the converted region
+        self._buf = np.full(camera.width * camera.height + 1, OTHER_BIN, np.uint8)
 
     def _convert(self, x0: int, y0: int, x1: int, y1: int) -> None:
         fg = None
@@ -173,11 +198,14 @@ class FrameBins:
             crop = cv2.remap(self.image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             if self.foreground is not None:
                 fg = cv2.remap(self.foreground, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        self.bins = hs_bins(np.ascontiguousarray(crop), fg, bgr=self.bgr)
-        self._flat = np.append(self.bins.ravel(), np.uint8(OTHER_BIN))  # index −1 → OTHER_BIN
+        W, H = self.camera.width, self.camera.height
+        self._buf[:-1].reshape(H, W)[y0:y1, x0:x1] = hs_bins(np.ascontiguousarray(crop), fg, bgr=self.bgr)
         self.rect = (x0, y0, x1, y1)
 
     def ensure(self, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Convert at least the rectangle [x0, x1) × [y0, y1)."""
+        if x1 <= x0 or y1 <= y0:
+            return
         r = self.rect
         if r[0] <= x0 and r[1] <= y0 and x1 <= r[2] and y1 <= r[3]:
             return
@@ -185,31 +213,24 @@ class FrameBins:
             x0, y0, x1, y1 = min(x0, r[0]), min(y0, r[1]), max(x1, r[2]), max(y1, r[3])
         self._convert(x0, y0, x1, y1)
 
-    def lookup(self, u: np.ndarray, v: np.ndarray, ok: np.ndarray) -> np.ndarray:
-        """Bin at integer pixels (u, v); OTHER_BIN where ``ok`` is False."""
-        if not ok.any():
-            return np.full(u.shape, OTHER_BIN, np.uint8)
-        uo, vo = u[ok], v[ok]
-        self.ensure(int(uo.min()), int(vo.min()), int(uo.max()) + 1, int(vo.max()) + 1)
-        x0, y0, x1, _ = self.rect
-        w = x1 - x0
-        idx = (v - y0) * w + (u - x0)
-        idx[~ok] = -1
-        return self._flat[idx]
+    def lookup(self, flat: np.ndarray, rect: tuple[int, int, int, int]) -> np.ndarray:
+        """Bins at flat pixel indices (−1 → OTHER_BIN); ``rect`` must hold every valid index."""
+        self.ensure(*rect)
+        return self._buf[flat]
 
     def full(self) -> np.ndarray:
-        """Bins of the whole (undistorted) frame."""
+        """Bins of the whole (undistorted) frame, (H, W)."""
         self.ensure(0, 0, self.camera.width, self.camera.height)
-        return self.bins
+        return self._buf[:-1].reshape(self.camera.height, self.camera.width)
 
 
 def box_histograms(frames: list[FrameBins], proj: Projection) -> np.ndarray:
     """Normalised (C, N, N_BINS) histograms of the projected samples; samples outside → OTHER_BIN."""
-    C, N, S = proj.u.shape
-    bins = np.empty((C, N, S), np.int64)
+    C, N, S = proj.flat.shape
+    bins = np.empty((C, N, S), np.intp)
     for c, fb in enumerate(frames):
-        bins[c] = fb.lookup(proj.u[c], proj.v[c], proj.ok[c])
-    bins += (np.arange(C * N, dtype=np.int64) * N_BINS).reshape(C, N, 1)
+        bins[c] = fb.lookup(proj.flat[c], proj.rects[c])
+    bins += (np.arange(C * N, dtype=np.intp) * N_BINS).reshape(C, N, 1)
     counts = np.bincount(bins.ravel(), minlength=C * N * N_BINS).reshape(C, N, N_BINS)
     return counts * (1.0 / S)
 

@@ -13,9 +13,13 @@ floor face, z its base height; 0 when the presenter stands on the floor).
   weights sum to N. Weights here are normalised to sum to 1, so s̄ = Σ w_i s_i (same value).
   The spread is the weighted standard deviation per axis.
 
-Departure: states are clamped to the studio floor box (configurable), and a fraction of the
+Departures: states are clamped to the studio floor box (configurable); a fraction of the
 particles can be redrawn uniformly over that box at a step (global search while the target is
-lost; paper Sec. III-E "the tracker is automatically re-initialized").
+lost; paper Sec. III-E "the tracker is automatically re-initialized"); and an optional floor
+prior on z (``z_reversion``: each prediction pulls z part of the way back to the floor height).
+Colour alone hardly tells the box's height: from the oblique ceiling views the Σ B² profile over
+z is nearly flat and biased towards a sunk box, and because the views are oblique a wrong z
+shifts x–y too; the presenter stands on the floor almost always, so the prior buys precision.
 """
 from __future__ import annotations
 
@@ -33,6 +37,10 @@ class ParticleFilterParams:
     # search volume: x range, y range, z range (m)
     bounds_m: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = (
         (-4.5, 4.5), (-4.0, 3.5), (-0.6, 0.3))
+    # floor prior on z: each prediction pulls z this fraction of the way back to ``z_floor_m``
+    # (0 = the paper's pure Brownian motion)
+    z_reversion: float = 0.0
+    z_floor_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.particles < 1:
@@ -41,6 +49,8 @@ class ParticleFilterParams:
             v = getattr(self, name)
             if len(v) != 3 or any(not x >= 0 for x in v):
                 raise ValueError(f"{name} must be three non-negative numbers, got {v}")
+        if not 0 <= self.z_reversion <= 1:
+            raise ValueError(f"z_reversion must be in [0, 1], got {self.z_reversion}")
         for i, (lo, hi) in enumerate(self.bounds_m):
             if not lo <= hi:
                 raise ValueError(f"bounds_m[{i}]: need low ≤ high, got {(lo, hi)}")
@@ -109,6 +119,9 @@ class ParticleFilter:
         """
         std = np.asarray(self.params.noise_std_m) * noise_scale
         self.particles = self.particles + self.rng.normal(size=(self.n, 3)) * std
+        if self.params.z_reversion > 0:
+            kz = min(1.0, self.params.z_reversion * noise_scale ** 2)
+            self.particles[:, 2] -= kz * (self.particles[:, 2] - self.params.z_floor_m)
         k = int(round(search_fraction * self.n))
         if k > 0:
             idx = self.rng.choice(self.n, size=k, replace=False)

@@ -36,10 +36,11 @@ from .particle_filter import Estimate, ParticleFilter, ParticleFilterParams
 @dataclass(frozen=True)
 class OverheadParams:
     box_m: tuple[float, float, float] = (0.5, 0.35, 1.75)
-    sample_grid: tuple[int, int, int] = (4, 3, 10)  # samples per box axis (x, y, z)
+    sample_grid: tuple[int, int, int] = (4, 3, 8)  # samples per box axis (x, y, z): 96 per camera
     lam: float = 0.03  # λ of the Gaussian joint likelihood (eq. 12) weighting the particles
     test_lam: float = 0.2  # λ of the likelihood of the mean state given to the loss test and published
-    filter: ParticleFilterParams = field(default_factory=ParticleFilterParams)
+    filter: ParticleFilterParams = field(default_factory=lambda: ParticleFilterParams(
+        noise_std_m=(0.08, 0.08, 0.005), z_reversion=0.2))
     loss: LossParams = field(default_factory=lambda: LossParams(confirm_frames=2, recover_pct=40.0))
     search_fraction: float = 0.3  # particles redrawn uniformly per frame while lost
     frame_period_s: float = 0.04
@@ -106,12 +107,14 @@ class OverheadTracker:
 
     # ------------------------------------------------------------------ control
     def reinit(self, position=None) -> None:
-        """Restart the search: around ``position`` if given, else uniformly over the floor."""
+        """Restart around ``position`` (tracking again, P_ref kept), or a global search over the
+        floor (reported lost until the presenter is found against the kept P_ref)."""
         if position is None:
             self.pf.init_uniform()
+            self.loss.mark_lost()
         else:
             self.pf.init_at(position)
-        self.loss.reset()
+            self.loss.reinit()
 
     # ------------------------------------------------------------------ pipeline
     def _prepare(self, images: list[np.ndarray], learn_bg: bool = True) -> list[app.FrameBins]:

@@ -1,0 +1,237 @@
+"""The overhead tracker service (paper Sec. III-A/III-D; issue 5 §2): both ceiling cameras in,
+``Track3D`` out, over Zenoh.
+
+- Subscribes ``keys.frame(cam)`` of every overhead camera of the studio config (CALIBRATED
+  intrinsics and extrinsics from ``overhead.cameras``; never the simulator's truth).
+- Pairs frames by capture time (sim time when it is set, else wall time; within half a frame
+  period), keep-latest: a slow tracker skips stale pairs instead of queueing them.
+- Publishes one ``Track3D`` per frame pair on ``keys.TRACK3D``: weighted mean (eq. 13), particle
+  spread, likelihood of the mean state, status tracking / lost / initializing / stopped.
+- Obeys ``OverheadCommand`` on ``keys.OVERHEAD_COMMAND``: start (optionally at x, y, z), stop,
+  reinit (at x, y, z or a global search), learn_reference (from the next pair, at x, y, z, or
+  without a position where the presenter is tracked now).
+- Reference appearance: ``presenter.appearance_image`` (a frontal picture) from the config, or
+  ``params.learn_at`` (a floor mark where the presenter stands at start), or learn_reference.
+- A bad frame (wrong size, unknown pixel format, stale pair) is counted, reported as an ``Event``
+  (kind ``bad_frame``, at most once per camera per ``bad_event_period_s``) and dropped; the
+  service keeps running. Status changes are Events (``loss``, ``reacquired``, ``reference``…).
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from middleware import keys, schemas
+from middleware.config import ConfigError, resolve_path, validate
+from middleware.service import Service, ServiceConfig, run_main
+from services.handover.loss import LossParams
+
+from .camera_model import PinholeCamera
+from .particle_filter import ParticleFilterParams
+from .tracker import OverheadParams, OverheadTracker
+
+log = logging.getLogger(__name__)
+
+Vec3 = tuple[float, float, float]
+
+
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cameras: list[str] | None = None  # overhead camera ids; default all of the rig
+    particles: int = Field(1000, ge=10, le=100000)
+    noise_std_m: Vec3 = (0.08, 0.08, 0.005)
+    z_reversion: float = Field(0.2, ge=0, le=1)
+    lam: float = Field(0.03, gt=0)
+    test_lam: float = Field(0.2, gt=0)
+    sample_grid: tuple[int, int, int] = (4, 3, 8)
+    background_subtraction: bool = False
+    search_fraction: float = Field(0.3, ge=0, le=1)
+    p_min_pct: float = Field(10.0, gt=0, lt=100)
+    adapt_pct: float = Field(60.0, gt=0)
+    adapt_rate: float = Field(0.02, ge=0, le=1)
+    recover_pct: float = Field(40.0, gt=0)
+    confirm_frames: int = Field(2, ge=1)
+    learn_at: Vec3 | None = None  # learn the reference here from the first frame pair
+    autostart: bool = True
+    seed: int = 0
+    bad_event_period_s: float = Field(5.0, gt=0)
+
+
+def tracker_params(p: Params, box_m, fps: float) -> OverheadParams:
+    return OverheadParams(
+        box_m=tuple(box_m), sample_grid=p.sample_grid, lam=p.lam, test_lam=p.test_lam,
+        filter=ParticleFilterParams(particles=p.particles, noise_std_m=p.noise_std_m, z_reversion=p.z_reversion),
+        loss=LossParams(p_min_pct=p.p_min_pct, adapt_pct=p.adapt_pct, adapt_rate=p.adapt_rate,
+                        confirm_frames=p.confirm_frames, recover_pct=p.recover_pct),
+        search_fraction=p.search_fraction, frame_period_s=1.0 / fps,
+        background_subtraction=p.background_subtraction)
+
+
+class OverheadService:
+    def __init__(self, svc: Service, params: Params):
+        self.svc = svc
+        self.params = params
+        rig = svc.studio.overhead
+        ids = params.cameras or [c.id for c in rig.cameras]
+        by_id = {c.id: c for c in rig.cameras}
+        missing = [i for i in ids if i not in by_id]
+        if missing:
+            raise ConfigError(f"services[{svc.name}].params.cameras: {missing} not in overhead.cameras {sorted(by_id)}")
+        self.cams = [PinholeCamera.from_config(by_id[i]) for i in ids]
+        fps = min(by_id[i].fps for i in ids)
+        self.pair_tol = 0.5 / fps
+        try:
+            tp = tracker_params(params, rig.box_m, fps)
+        except ValueError as exc:
+            raise ConfigError(f"services[{svc.name}].params: {exc}") from None
+        np.random.seed(params.seed)  # filterpy's resampling offset: repeatable runs
+        self.tracker = OverheadTracker(self.cams, tp, np.random.default_rng(params.seed))
+        self.running = params.autostart
+        self._cv = threading.Condition()  # guards the newest frames (zenoh callback threads)
+        self._tlock = threading.Lock()  # guards the tracker: commands apply between pairs
+        self._frames: dict[str, schemas.Frame] = {}
+        self._last_pair_t = -np.inf
+        self._pending_learn: Vec3 | None = params.learn_at
+        self._bad_event_t: dict[str, float] = {}
+        self._status = "initializing"
+        pic = svc.studio.presenter.appearance_image
+        if pic:
+            path = resolve_path(pic)
+            img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if img is None:
+                raise ConfigError(f"presenter.appearance_image: cannot read an image from {path}")
+            self.tracker.set_reference_picture(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+            log.info("reference appearance from the frontal picture %s", path)
+        self._pub = svc.publisher(keys.TRACK3D)
+        for cam in self.cams:
+            svc.subscribe(keys.frame(cam.id), schemas.Frame, self._on_frame)
+        svc.subscribe(keys.OVERHEAD_COMMAND, schemas.OverheadCommand, self._on_command)
+        svc.gauges["particles"] = float(params.particles)
+
+    # ------------------------------------------------------------------ input
+    def _bad(self, camera: str, reason: str) -> None:
+        self.svc.counters["bad_frames"] += 1
+        now = time.monotonic()
+        if now - self._bad_event_t.get(camera, -np.inf) >= self.params.bad_event_period_s:
+            self._bad_event_t[camera] = now
+            self.svc.event("bad_frame", reason, camera=camera, data={"bad_frames": self.svc.counters["bad_frames"]})
+
+    def _on_frame(self, f: schemas.Frame, key: str) -> None:
+        cam = next((c for c in self.cams if c.id == f.camera), None)
+        if cam is None or keys.segment(key, -2) != f.camera:
+            self._bad(keys.segment(key, -2), f"frame names camera {f.camera!r} on {key}")
+            return
+        if (f.width, f.height) != (cam.width, cam.height) or f.pixel_format == "gray8":
+            self._bad(cam.id, f"frame {f.width}x{f.height} {f.pixel_format}; calibrated for "
+                              f"{cam.width}x{cam.height} colour")
+            return
+        with self._cv:
+            self._frames[cam.id] = f
+            self._cv.notify()
+
+    @staticmethod
+    def _t(f: schemas.Frame) -> float:
+        return f.sim_time if f.sim_time > 0 else f.wall_time
+
+    def _take_pair(self) -> list[schemas.Frame] | None:
+        """The newest complete pair (caller holds the lock), or None."""
+        if len(self._frames) < len(self.cams):
+            return None
+        frames = [self._frames[c.id] for c in self.cams]
+        ts = [self._t(f) for f in frames]
+        if max(ts) - min(ts) > self.pair_tol or max(ts) <= self._last_pair_t:
+            return None
+        self._last_pair_t = max(ts)
+        return frames
+
+    def _on_command(self, cmd: schemas.OverheadCommand, _key: str) -> None:
+        pos = None if cmd.x is None or cmd.y is None else (cmd.x, cmd.y, cmd.z or 0.0)
+        with self._tlock:
+            if cmd.action == "start":
+                self.running = True
+                if pos is not None:
+                    self.tracker.reinit(pos)
+            elif cmd.action == "stop":
+                self.running = False
+            elif cmd.action == "reinit":
+                self.running = True
+                self.tracker.reinit(pos)
+            elif cmd.action == "learn_reference":
+                if pos is None:  # re-learn where the presenter is tracked now
+                    if self.tracker.reference is None or self._status != "tracking":
+                        self.svc.event("command_refused", "learn_reference without x, y needs a tracked presenter "
+                                                          f"(status {self._status}); give x, y (and z)")
+                        return
+                    pos = tuple(float(v) for v in self.tracker.pf.estimate().mean)
+                self._pending_learn = pos
+                self.running = True
+        self.svc.event("command", f"{cmd.action} {cmd.reason}".strip(),
+                       data={"x": cmd.x, "y": cmd.y, "z": cmd.z})
+        if cmd.action == "stop":
+            self._publish_stopped()
+
+    # ------------------------------------------------------------------ processing
+    def _publish_stopped(self) -> None:
+        self._status = "stopped"
+        self._pub.put(schemas.Track3D(frame_seq=-1, sim_time=0.0, wall_time=time.time(), x=0.0, y=0.0, z=0.0,
+                                      spread=[0.0, 0.0, 0.0], likelihood=0.0, status="stopped",
+                                      particles=self.params.particles))
+
+    def step(self, wait_s: float = 0.1) -> bool:
+        """Process the newest frame pair, if any (waits up to ``wait_s``). True if one was processed."""
+        with self._cv:
+            pair = self._take_pair()
+            if pair is None:
+                self._cv.wait(wait_s)
+                pair = self._take_pair()
+        if pair is None or not self.running:
+            return False
+        images = []
+        for f in pair:
+            img = f.image()
+            images.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB) if f.pixel_format == "bgr8" else img)
+        t = self._t(pair[0])
+        t0 = time.perf_counter()
+        with self._tlock:  # commands change the tracker between pairs, never during one
+            learn, self._pending_learn = self._pending_learn, None
+            if learn is not None:
+                try:
+                    self.tracker.learn_reference(images, learn)
+                except ValueError as exc:
+                    self.svc.event("reference", f"learning the reference failed: {exc}")
+                    return False
+                self.svc.event("reference", f"reference learned at {list(learn)}")
+            if self.tracker.reference is None:
+                return False  # waiting for a reference (picture, learn_at or learn_reference)
+            r = self.tracker.step(images, t)
+        ms = (time.perf_counter() - t0) * 1e3
+        self.svc.gauges["step_ms"] = ms
+        self.svc.gauges["likelihood"] = r.likelihood
+        self.svc.gauges["p_ref"] = r.p_ref
+        self.svc.counters["pairs"] += 1
+        self._pub.put(schemas.Track3D(frame_seq=pair[0].seq, sim_time=pair[0].sim_time, wall_time=pair[0].wall_time,
+                                      x=r.x, y=r.y, z=r.z, spread=list(r.spread), likelihood=r.likelihood,
+                                      status=r.status, particles=r.particles))
+        if r.status != self._status:
+            kind = {"lost": "loss", "tracking": "reacquired" if self._status == "lost" else "tracking"}.get(r.status, "status")
+            self.svc.event(kind, f"overhead track {self._status} -> {r.status}", sim_time=pair[0].sim_time,
+                           data={"likelihood": r.likelihood, "p_ref": r.p_ref, "x": r.x, "y": r.y})
+            self._status = r.status
+        return True
+
+
+def main(cfg: ServiceConfig) -> None:
+    params = validate(Params, cfg.params, f"services[{cfg.name}].params")
+    with Service(cfg) as svc:
+        ot = OverheadService(svc, params)
+        svc.run(ot.step)
+
+
+if __name__ == "__main__":
+    run_main("overhead_tracker", main)

@@ -1,0 +1,87 @@
+"""`studio calibrate overhead` (issue 5 §3): chessboard views rendered by pybullet through known
+true cameras; the estimate must meet the bar (reprojection ≤ 0.5 px, position ≤ 2 cm) and be
+written into the studio YAML without touching the rest of the file."""
+import numpy as np
+import pytest
+import yaml
+
+from middleware.config import DEFAULT_STUDIO, load_studio
+from services.overhead_tracker import calibrate as cal
+from services.overhead_tracker.camera_model import PinholeCamera, cameras_from_rig
+
+
+def _truth_from(cam: PinholeCamera, shift=(0.0, 0.0, 0.0), f_scale=1.0) -> cal.TrueCamera:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = cam.R.T, cam.position + np.asarray(shift)
+    return cal.TrueCamera(cam.id, cam.width, cam.height, cam.fx * f_scale, cam.fy * f_scale, cam.cx, cam.cy, T)
+
+
+def test_board_points_and_texture_agree():
+    img = cal.board_image(px_per_square=10, border_squares=1.0)
+    assert img.shape == (7 * 10 + 20, 10 * 10 + 20, 3)
+    assert img[15, 15].max() == 0 and img[15, 25].min() == 255  # black corner square, then white
+    pts = cal.board_points(0.2)
+    assert pts.shape == (54, 3)
+    assert np.allclose(pts[1] - pts[0], (0.2, 0, 0)) and np.allclose(pts[9] - pts[0], (0, 0.2, 0))
+
+
+@pytest.fixture(scope="module")
+def calibrated():
+    pytest.importorskip("pybullet")
+    pytest.importorskip("robot_sim.render")
+    cams = cameras_from_rig(load_studio().overhead)
+    # the "true" rig differs from the config's values: calibration must find the truth
+    truth = [_truth_from(cams[0], (0.04, -0.03, 0.05), 1.02), _truth_from(cams[1], (-0.05, 0.02, -0.03), 0.985)]
+    est, reports, _ = cal.run(truth, views=10, seed=1)
+    return truth, est, reports
+
+
+def test_calibration_meets_the_bar_against_the_true_cameras(calibrated):
+    truth, est, reports = calibrated
+    for t, e, r in zip(truth, est, reports):
+        assert r.views_used >= 10
+        assert r.reprojection_intrinsic_px <= 0.5 and r.reprojection_extrinsic_px <= 0.5
+        assert r.position_err_cm <= 2.0, r
+        assert r.rotation_err_deg < 0.2
+        assert abs(e.fx / t.fx - 1) < 0.01
+        # the report is computed, not copied: recompute the position error here
+        assert np.linalg.norm(e.position - t.world_T_cam[:3, 3]) * 100 == pytest.approx(r.position_err_cm)
+
+
+def test_calibration_is_written_into_the_yaml_keeping_the_rest(calibrated, tmp_path):
+    _, est, _ = calibrated
+    src = tmp_path / "studio.yaml"
+    text = DEFAULT_STUDIO.read_text()
+    src.write_text(text)
+    out = tmp_path / "calibrated.yaml"
+    cal.write_config(src, out, est)
+    assert src.read_text() == text  # --out leaves the source alone
+    new = load_studio(out)
+    old = load_studio(src)
+    for c, e in zip(new.overhead.cameras, est):
+        assert c.id == e.id
+        assert c.fx == pytest.approx(e.fx, abs=1e-3) and c.cx == pytest.approx(e.cx, abs=1e-3)
+        assert np.allclose(c.rvec, e.rvec, atol=1e-6) and np.allclose(c.tvec, e.tvec, atol=1e-6)
+        assert np.allclose(c.dist, e.dist, atol=1e-6)
+    assert new.robots == old.robots and new.services == old.services and new.overhead.box_m == old.overhead.box_m
+    # comments and every line outside overhead.cameras survive verbatim
+    before = [ln for ln in text.splitlines() if not any(k in ln for k in ("rvec", "tvec", "dist:", "{id: overhead"))]
+    after = out.read_text().splitlines()
+    for ln in before:
+        assert ln in after, ln
+
+
+def test_replace_refuses_a_file_without_overhead():
+    with pytest.raises(ValueError, match="overhead"):
+        cal.replace_overhead_cameras("robots: []\n", [])
+
+
+def test_replace_handles_block_style_cameras():
+    cam = PinholeCamera("a", 640, 480, 300.0, 300.0, 320.0, 240.0, (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
+    text = ("x: 1\noverhead:\n  cameras:\n    - id: old\n      fx: 1\n    - id: old2\n      fx: 2\n"
+            "  box_m: [0.5, 0.35, 1.75]\n# tail comment\ny: 2\n")
+    out = cal.replace_overhead_cameras(text, [cam])
+    data = yaml.safe_load(out)
+    assert [c["id"] for c in data["overhead"]["cameras"]] == ["a"]
+    assert data["overhead"]["box_m"] == [0.5, 0.35, 1.75] and data["x"] == 1 and data["y"] == 2
+    assert "# tail comment" in out
