@@ -137,7 +137,9 @@ class OverheadService:
 
     @staticmethod
     def _t(f: schemas.Frame) -> float:
-        return f.sim_time if f.sim_time > 0 else f.wall_time
+        # simulated frames (they name their renderer) carry sim time, from 0.0 at frame 0; real
+        # cameras only the wall clock
+        return f.sim_time if (f.sim_time > 0 or f.renderer) else f.wall_time
 
     def _take_pair(self) -> list[schemas.Frame] | None:
         """The newest complete pair (caller holds the lock), or None."""
