@@ -60,6 +60,8 @@ def write(bench: str, rows: list[dict[str, Any]], options: dict[str, Any], rende
 def table(rows: Iterable[dict[str, Any]], columns: list[str]) -> str:
     """A GitHub-markdown table of ``columns`` (numbers to 3 significant decimals)."""
     def fmt(v: Any) -> str:
+        if v is None:
+            return "–"
         if isinstance(v, float):
             return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
         return str(v)

@@ -1,0 +1,53 @@
+"""Markdown tables of the latest bench/results/*.json, for the README (`python -m bench.report`)."""
+from __future__ import annotations
+
+import json
+import sys
+
+from bench.common import RESULTS, table
+
+COLUMNS = {
+    "middleware": ["path", "payload_bytes", "latency_p50_us", "latency_p99_us", "throughput_msgs_per_s"],
+    "sim": ["renderer", "width", "height", "render_ms_per_frame", "realtime_factor"],
+    "tracker2d": ["method", "scenario", "frames", "center_err_mean_px", "center_err_median_px", "center_err_p95_px",
+                  "scale_err_mean_pct", "angle_err_mean_deg", "failure_rate", "fps_single_core"],
+    "overhead": ["scenario", "particles", "cameras", "xy_rms_cm", "z_rms_cm", "failure_rate", "hz_single_core",
+                 "follows_distractor"],
+    "closed_loop": ["scenario", "robot", "roi_hold_pct", "framing_err_mean_norm", "reaction_delay_ms",
+                    "height_within_10pct_pct", "max_joint_speed_ratio", "max_joint_accel_ratio", "limit_violations",
+                    "keepout_violations", "latency_frame_to_command_p50_ms", "latency_frame_to_command_p99_ms"],
+    "handover": ["scenario", "camera", "loss_delay_frames", "false_loss_per_1000", "reacquire_s",
+                 "wrong_target_locks", "startup_s"],
+    "rundown": ["switch", "camera", "switches", "settle_p50_s", "settle_p95_s", "settle_failures"],
+    "api": ["endpoint", "clients", "requests", "p50_ms", "p99_ms", "errors_5xx"],
+}
+
+
+def render(names: list[str] | None = None) -> str:
+    out = []
+    for name, cols in COLUMNS.items():
+        if names and name not in names:
+            continue
+        path = RESULTS / f"{name}.json"
+        if not path.exists():
+            out.append(f"### {name}\n\nnot measured yet (`studio bench {name.replace('_', '-')}`)\n")
+            continue
+        doc = json.loads(path.read_text())
+        m = doc.get("machine", {})
+        head = (f"### {name}\n\n`studio bench {name.replace('_', '-')}` · {doc.get('created', '?')} · "
+                f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores"
+                + (f", renderer {m['renderer']}" if m.get("renderer") else "")
+                + (" · quick" if doc.get("options", {}).get("quick") else ""))
+        rows = doc.get("rows", [])
+        present = [c for c in cols if any(c in r for r in rows)]
+        out.append(head + "\n\n" + table(rows, present) + "\n")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    print(render(list(argv if argv is not None else sys.argv[1:]) or None))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
