@@ -52,5 +52,10 @@ def open_session(settings: ZenohSettings | None = None, *, connect: Iterable[str
 
 
 def open_router(listen: Iterable[str] = ("tcp/127.0.0.1:7447",), config_file: str | Path | None = None) -> zenoh.Session:
-    """The embedded studio router (a zenoh session in router mode)."""
-    return zenoh.open(build_config("router", listen=listen, config_file=config_file or ZENOH_DIR / "router.json5"))
+    """The embedded studio router (a zenoh session in router mode).
+
+    Its JSON5 file: ``config_file``, else ``$STUDIO_ROUTER_CONFIG`` (e.g. the studio-LAN router with
+    TLS and access control), else ``deploy/zenoh/router.json5``. ``$ZENOH_CONFIG`` is for clients.
+    """
+    path = config_file or os.environ.get("STUDIO_ROUTER_CONFIG") or ZENOH_DIR / "router.json5"
+    return zenoh.open(build_config("router", listen=listen, config_file=path))

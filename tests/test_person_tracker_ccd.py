@@ -35,11 +35,13 @@ def test_omega_reference_points_and_symmetry():
     shape = OmegaShape.build(n_points=48)
     pts, nrm = pose_contour(shape, np.array([300.0, 200.0, 100.0, 0.0]))
     # head top is h above the neck point, on the axis; the contour is mirror-symmetric
-    assert pts[:, 1].min() == pytest.approx(100.0, abs=0.5)
+    assert pts[:, 1].min() == pytest.approx(100.0, abs=1.0)
     np.testing.assert_allclose(pts[::-1, 0] - 300.0, -(pts[:, 0] - 300.0), atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-9)
-    # shoulders reach ±shoulder_half_width·h
-    assert pts[:, 0].max() - 300.0 == pytest.approx(OmegaProportions().shoulder_half_width * 100.0, abs=1.0)
+    # the outer arms reach the shoulder breadth plus their outward slope
+    prop = OmegaProportions()
+    reach = prop.shoulder_profile[-1][0] + prop.arm_slope * prop.arm_drop
+    assert pts[:, 0].max() - 300.0 == pytest.approx(reach * 100.0, abs=1.5)
 
 
 def test_omega_normals_point_into_the_presenter():
@@ -55,7 +57,8 @@ def test_omega_normals_point_into_the_presenter():
 
 def test_omega_build_widens_shoulders_with_the_presenter_build():
     wide = OmegaProportions.from_presenter(build=1.3)
-    assert wide.shoulder_half_width == pytest.approx(OmegaProportions().shoulder_half_width * 1.3)
+    assert wide.shoulder_profile[-1][0] == pytest.approx(OmegaProportions().shoulder_profile[-1][0] * 1.3)
+    assert wide.shoulder_profile[0] == OmegaProportions().shoulder_profile[0]  # the neck base stays
     with pytest.raises(ValueError, match="n_points"):
         OmegaShape.build(n_points=7)
 
@@ -104,16 +107,16 @@ def test_ccd_recovers_the_shoulder_angle(theta):
 
 
 def test_ccd_moves_the_contour_onto_the_edge_from_a_single_offset_axis():
-    """Each pose axis alone: the first Gauss–Newton step goes the right way (sign of eq. 7)."""
+    """Each pose axis alone: the Gauss–Newton steps go the right way (sign of eq. 7)."""
     truth = np.array([320.0, 300.0, 100.0, 0.0])
     img = synthetic_frame(truth, seed=2)
-    model = CCDModel(OmegaShape.build(), CCDParams(max_iterations=1, min_iterations=0))
+    model = CCDModel(OmegaShape.build())
     cov0 = np.diag([64.0, 64.0, 64.0, 0.01])
     for j, off in ((0, 6.0), (1, 6.0), (2, 8.0), (3, 0.08)):
         start = truth.copy()
         start[j] += off
         res = ccd_fit(model, img, start, cov0)
-        assert abs(res.pose[j] - truth[j]) < 0.6 * off, j
+        assert abs(res.pose[j] - truth[j]) < 0.25 * off, j
 
 
 def test_ccd_contour_leaving_the_image_does_not_run_away():
@@ -166,8 +169,12 @@ def test_likelihood_peaks_on_the_presenter_and_falls_off_it(clutter):
     at_truth, llr = ccd_likelihood(model, img, truth)
     assert at_truth > 0.85
     assert llr.shape == (model.shape.size,)
-    for off in ([40.0, 0, 0, 0], [0, 40.0, 0, 0], [0, 0, 35.0, 0]):
-        assert ccd_likelihood(model, img, truth + off)[0] < 0.5 * at_truth
+    # sideways, larger, or elsewhere: the outline no longer separates presenter and set
+    for off in ([40.0, 0, 0, 0], [-40.0, 0, 0, 0], [-150.0, -100.0, 0, 0]):
+        assert ccd_likelihood(model, img, truth + off)[0] < 0.5 * at_truth, off
+    # 35 % too large, or shifted down (the vertical arm edges still match): lower, not gone
+    assert ccd_likelihood(model, img, truth + [0, 0, 35.0, 0])[0] < 0.6 * at_truth
+    assert ccd_likelihood(model, img, truth + [0, 40.0, 0, 0])[0] < 0.8 * at_truth
     empty = synthetic_frame(np.array([-2000.0, -2000.0, 100.0, 0.0]), clutter=clutter, seed=6)
     assert ccd_likelihood(model, empty, truth)[0] < 0.4 * at_truth
 

@@ -43,6 +43,7 @@ class HandoverParams(BaseModel):
     margin_px: float = Field(20.0, ge=0)  # presenter must be this far inside the image to init
     period_s: float = Field(0.04, gt=0, le=1)
     overhead_loss: dict = {}  # LossParams overrides for the overhead track
+    camera_loss: dict = {}  # LossParams overrides for the camera tracks (issue 7 §1: every tracker)
 
 
 def pose7_matrix(p: list[float]) -> np.ndarray:
@@ -73,6 +74,8 @@ class CameraHandover:
     last_redetect: float = -1e9
     last_event: str = ""
     last_track: schemas.Track2D | None = None
+    loss: LossTest = field(default_factory=LossTest)  # the likelihood test on this camera's track
+    held: bool = False  # we stopped its tracker after a likelihood loss (the controller holds)
 
 
 class Handover:
@@ -83,7 +86,8 @@ class Handover:
         self.p = params
         studio = svc.studio
         self.height_m = studio.presenter.height_m
-        self.cams = {r.camera.id: CameraHandover(r.camera.id, r.id, r.camera.width, r.camera.height)
+        self.cams = {r.camera.id: CameraHandover(r.camera.id, r.id, r.camera.width, r.camera.height,
+                                                 loss=LossTest(LossParams(**params.camera_loss)))
                      for r in studio.robots}
         self.overhead_loss = LossTest(LossParams(**params.overhead_loss))
         self.overhead: schemas.Track3D | None = None
@@ -116,10 +120,23 @@ class Handover:
         cam.last_track = t
         if t.status == "tracking":
             if cam.state != "tracking":
+                cam.held = False
+                cam.loss.reinit()  # (re-)initialized onto the presenter: P_ref kept, learnt if new
                 latency = (now - cam.lost_at) * 1000 if cam.lost_at else None
                 self._set(cam, "tracking", "reacquired", f"{cam.camera} tracking again", latency)
                 cam.lost_at = None
+            d = cam.loss.update(t.likelihood)
+            if d.lost:
+                # P(z | s̄) < P_min: the tracker follows something else (an occluder, the background).
+                # Stop it so the controller's watchdog holds the robot, then re-initialize below.
+                self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
+                    camera=cam.camera, action="stop", reason="likelihood loss (handover)"))
+                cam.held, cam.lost_at, cam.last_attempt = True, now, 0.0
+                self._set(cam, "lost", "loss", f"{cam.camera}: likelihood {d.likelihood:.3g} < P_min "
+                          f"{d.p_min:.3g} ({cam.loss.params.p_min_pct:g} % of P_ref {d.p_ref:.3g})")
             return
+        if t.status == "stopped" and cam.held:
+            return  # stopped by us after a loss: still lost, re-initialization continues
         if t.status == "stopped":
             if cam.state != "stopped":
                 self._set(cam, "stopped", "", "")
@@ -169,6 +186,9 @@ class Handover:
             self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
                 camera=cam.camera, action="init", x=pose.x, y=pose.y, h=pose.h, theta=pose.theta,
                 reason="handover from the overhead tracker"))
+            if cam.held:  # init first, then start: a frame in between still finds it stopped
+                self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
+                    camera=cam.camera, action="start", reason="handover from the overhead tracker"))
             self._set(cam, "reinitializing", "handover",
                       f"{cam.camera}: init from overhead at ({pose.x:.0f}, {pose.y:.0f}) h {pose.h:.0f} px", latency)
         else:

@@ -1,6 +1,8 @@
 """Contracting Curve Density (CCD) pose fitting of the omega contour (paper Sec. III-C.3, eqs. 2–9).
 
-One Gauss–Newton iteration, vectorised over the K contour points and the 2D samples per point:
+One Gauss–Newton iteration, over the K contour points and the 2D samples per point (the numpy
+path is vectorised over both; the numba path compiles the same arithmetic into one loop, and the
+tests check they agree):
 
 * eq. 2 — pixels I(h_i ± L_i d̄ n_i), d̄ = d/D, d = 1…D, are sampled (bilinear) along each normal
   n_i on both sides of the contour; per side and per point the weighted statistics up to 2nd
@@ -28,7 +30,20 @@ Departures from the paper, each for a stated reason:
   presenter (d̄ > 0 on the foreground side): ∂d̄/∂s = −n_iᵀ ∂h_i/∂s / L_i. The paper prints the
   magnitude only.
 * A tiny Levenberg term (1e-3 of the Hessian's diagonal) keeps the normal equations solvable when
-  the contour touches the image border and a pose direction is unobserved.
+  the contour touches the image border and a pose direction is unobserved. A contour point counts
+  only while its whole normal lies inside the image (one-sided statistics pull contours outwards).
+* Trust region: the fit stays within ``trust_sigmas`` Mahalanobis radii of the prior (pose0,
+  cov0) — the Kalman prediction — so one frame cannot jump onto a set piece.
+* Presenter appearance (:class:`Appearance`): the tracker learns the presenter-side statistics
+  along the contour on its first frame and adapts them slowly. The foreground side of eq. 5 is
+  blended with them (weight β), and each point's contribution is down-weighted by
+  1 / (1 + d²/c²) when its presenter side looks unlike the reference (d: Mahalanobis distance) —
+  an occluder or clutter. With purely local statistics a contour that slips off the presenter in
+  a cluttered set separates *some* two colours and drifts away (measured: cluttered_walk).
+* Turn: real presenters turn; seen from 30–70° the shoulders are much narrower while the head is
+  slightly wider (elliptic cross-sections, omega.turn_factor). The fit may take the turn
+  u = sin²φ as a fifth, hidden parameter (``turn_sigma`` > 0); the published state stays
+  s = (x, y, h, θ). A fixed frontal omega under a 45° view biases h by 5–10 %.
 
 The likelihood of a pose (published with every track, used by loss detection, Sec. III-E) is
 defined from the same residuals, see :func:`ccd_likelihood`.
@@ -47,7 +62,8 @@ try:  # the compiled kernels are optional; the numpy path computes the same numb
 except ImportError:  # pragma: no cover - exercised only where numba is absent
     numba = None
 
-__all__ = ["CCDParams", "CCDResult", "CCDModel", "ccd_fit", "ccd_likelihood", "bilinear", "BACKENDS"]
+__all__ = ["CCDParams", "CCDResult", "CCDModel", "Appearance", "ccd_fit", "ccd_likelihood", "bilinear",
+           "BACKENDS"]
 
 BACKENDS = ("numpy", "numba") if numba is not None else ("numpy",)
 
@@ -64,14 +80,22 @@ class CCDParams:
     sigma: float = 0.35              # σ of eq. 4, in normalized distance units
     max_iterations: int = 12
     min_iterations: int = 3
-    cov_decay: float = 0.6           # c: Σ ← c Σ after every Gauss–Newton step
+    cov_decay: float = 0.6           # c: Σ ← c Σ after every Gauss–Newton step …
+    hold_step: float = 0.3           # … that moved the contour by less than this share of max L_i
     search_sigmas: float = 2.5       # k: L_i = k · (pose std-dev projected on n_i)
     l_min_px: float = 3.0            # L_i never below this many pixels …
     l_max_h: float = 0.45            # … nor above this fraction of h
     colour_floor: float = 16.0       # added to the diagonal of every R̄ (grey levels²)
     damping: float = 1e-3            # Levenberg term, fraction of diag(JᵀWJ)
-    tol_px: float = 0.2              # stop when no contour point moves more than this
-    likelihood_l_h: float = 0.12     # sampling distance of the likelihood, fraction of h
+    tol_px: float = 0.2              # stop, once L_i ≤ 2 l_min, when no point moves more than this
+    trust_sigmas: float = 3.0        # the fit stays within this Mahalanobis radius of (pose0, cov0)
+    appearance_weight: float = 0.25  # β: share of the reference appearance in the foreground statistics
+    turn_max: float = 0.9            # largest turn u = sin²φ the shape may take (φ ≈ 72°)
+    appearance_outlier: float = 1.5  # c: a point whose presenter side differs from the reference by d
+    #                                  (Mahalanobis) weighs 1 / (1 + d²/c²) — occluders and clutter
+    likelihood_l_h: float = 0.08     # sampling distance of the likelihood, fraction of h
+    likelihood_blur_lambda: float = 0.4  # λ of eq. 3 for the likelihood: wider, so only an outline
+    #                                   that separates the same two colours over a stretch scores
 
     def __post_init__(self) -> None:
         checks = {
@@ -82,13 +106,19 @@ class CCDParams:
             "max_iterations": self.max_iterations >= 1,
             "min_iterations": 0 <= self.min_iterations <= self.max_iterations,
             "cov_decay": 0 < self.cov_decay <= 1,
+            "hold_step": self.hold_step > 0,
             "search_sigmas": self.search_sigmas > 0,
             "l_min_px": self.l_min_px > 0,
             "l_max_h": self.l_max_h > 0,
             "colour_floor": self.colour_floor > 0,
             "damping": self.damping >= 0,
             "tol_px": self.tol_px > 0,
+            "trust_sigmas": self.trust_sigmas > 0,
+            "appearance_weight": 0 <= self.appearance_weight <= 1,
+            "turn_max": 0 <= self.turn_max < 1,
+            "appearance_outlier": self.appearance_outlier > 0,
             "likelihood_l_h": self.likelihood_l_h > 0,
+            "likelihood_blur_lambda": self.likelihood_blur_lambda > 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -102,6 +132,24 @@ class CCDResult:
     iterations: int
     converged: bool
     valid_fraction: float     # fraction of contour points whose normal lies inside the image
+    turn: float = 0.0         # u = sin²φ of the presenter's turn (fitted, or as given)
+
+
+@dataclass(frozen=True)
+class Appearance:
+    """Reference foreground (presenter-side) statistics per contour point: Ī^F (K, 3), R̄^F (K, 6)."""
+
+    mean: np.ndarray
+    cov: np.ndarray
+
+    def blend(self, other: "Appearance", rate: float) -> "Appearance":
+        """(1 − rate)·self + rate·other: the slow adaptation to a turning presenter or new light."""
+        return Appearance(mean=(1 - rate) * self.mean + rate * other.mean,
+                          cov=(1 - rate) * self.cov + rate * other.cov)
+
+
+_NO_REF_MEAN = np.zeros((0, 3))
+_NO_REF_COV = np.zeros((0, 6))
 
 
 class CCDModel:
@@ -131,6 +179,8 @@ class CCDModel:
         idx = np.arange(shape.size)
         self.blur = np.exp(-p.blur_lambda * np.abs(idx[:, None] - idx[None, :]))  # eq. 3 kernel
         self.blur_r = float(np.exp(-p.blur_lambda))
+        self.blur_lik = np.exp(-p.likelihood_blur_lambda * np.abs(idx[:, None] - idx[None, :]))
+        self.blur_lik_r = float(np.exp(-p.likelihood_blur_lambda))
 
     # ------------------------------------------------------------------ geometry
     def search_distance(self, pose: np.ndarray, qn: np.ndarray, sigma_pose: np.ndarray) -> np.ndarray:
@@ -148,7 +198,7 @@ class CCDModel:
         # at the border would pull the contour out of the frame
         return colours, np.broadcast_to(inside.all(axis=1, keepdims=True), inside.shape).astype(float)
 
-    def statistics(self, colours: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    def statistics(self, colours: np.ndarray, valid: np.ndarray, blur: np.ndarray | None = None) -> np.ndarray:
         """Blurred two-sided sums ṽ⁰, ṽ¹, ṽ² per point, (K, 2, 10): [v⁰, v¹(3), v²(6)] (eqs. 2–3)."""
         D = self.params.samples_per_side
         K = colours.shape[0]
@@ -156,7 +206,8 @@ class CCDModel:
         sq = colours[..., _IA] * colours[..., _IB]                    # (K, 2D, 6)
         raw = np.concatenate([w[..., None], w[..., None] * colours, w[..., None] * sq], axis=2)
         stats = np.stack([raw[:, :D].sum(1), raw[:, D:].sum(1)], axis=1)  # (K, 2, 10), eq. 2
-        return (self.blur @ stats.reshape(K, 20)).reshape(K, 2, 10)   # eq. 3
+        kernel = self.blur if blur is None else blur
+        return (kernel @ stats.reshape(K, 20)).reshape(K, 2, 10)      # eq. 3
 
     def moments(self, sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normalized means Ī (…, 3) and covariances R̄ (…, 6) of blurred sums (…, 10)."""
@@ -166,9 +217,26 @@ class CCDModel:
         cov[..., _DIAG] += self.params.colour_floor
         return mean, cov
 
-    def _normal_equations_numpy(self, image, pts, nrm, L, qn):
+    def _anchor(self, mean: np.ndarray, cov: np.ndarray, ref: Appearance | None) -> None:
+        """Blend the foreground side with the reference appearance (in place), like eq. 5 mixes sides."""
+        if ref is not None:
+            b = self.params.appearance_weight
+            mean[:, 1] = (1 - b) * mean[:, 1] + b * ref.mean
+            cov[:, 1] = (1 - b) * cov[:, 1] + b * ref.cov
+
+    def point_weights(self, mean_f: np.ndarray, cov_f: np.ndarray, ref: Appearance | None) -> np.ndarray:
+        """Cauchy weight 1 / (1 + d²/c²) of each point, d² = (Ī^F − Ī_ref)ᵀ (R̄^F + R̄_ref)⁻¹ (…)."""
+        if ref is None or self.params.appearance_weight <= 0:
+            return np.ones(len(mean_f))
+        diff = mean_f - ref.mean
+        d2 = _quad(_sym_adjugate(cov_f + ref.cov), diff, diff)
+        return 1.0 / (1.0 + d2 / self.params.appearance_outlier ** 2)
+
+    def _normal_equations_numpy(self, image, pts, nrm, L, qn, ref=None):
         colours, valid = self.sample(image, pts, nrm, L)
         mean, cov = self.moments(self.statistics(colours, valid))
+        omega = self.point_weights(mean[:, 1], cov[:, 1], ref)
+        self._anchor(mean, cov, ref)
         a = self.a[None, :, None]
         mb, mf = mean[:, 0], mean[:, 1]
         du = mf - mb                                                   # Ī^F − Ī^B (K, 3)
@@ -181,16 +249,17 @@ class CCDModel:
         beta = _quad(adj, du_b, e)                                     # duᵀ R̂⁻¹ E
         c = -self.da[None, :] / L[:, None]                             # eq. 7: J_id = c_id du_i q_iᵀ
         w = self.w[None, :] * valid
-        hk = (w * c * c * alpha).sum(1)
-        gk = (w * c * beta).sum(1)
+        hk = omega * (w * c * c * alpha).sum(1)
+        gk = omega * (w * c * beta).sum(1)
         hess = (qn * hk[:, None]).T @ qn                               # JᵀWJ
         grad = qn.T @ gk                                               # JᵀWE
         return hess, grad, float(valid.mean())
 
-    def _point_llr_numpy(self, image, pts, nrm, L):
+    def _point_llr_numpy(self, image, pts, nrm, L, ref=None):
         colours, valid = self.sample(image, pts, nrm, L)
-        sums = self.statistics(colours, valid)
+        sums = self.statistics(colours, valid, self.blur_lik)
         mean, cov = self.moments(sums)
+        self._anchor(mean, cov, ref)
         fg = self.fg[None, :, None]
         side_mean = np.where(fg, mean[:, 1][:, None, :], mean[:, 0][:, None, :])
         side_cov = np.where(fg, cov[:, 1][:, None, :], cov[:, 0][:, None, :])
@@ -206,33 +275,59 @@ class CCDModel:
         return np.where(wsum > 0, (w * (ll - ll0)).sum(1) / np.maximum(wsum, 1e-12), 0.0)
 
     # ------------------------------------------------------------------ dispatch
-    def normal_equations(self, image: np.ndarray, pose: np.ndarray, sigma_pose: np.ndarray):
-        """JᵀWJ (4, 4), JᵀWE (4,), in-image fraction, n_iᵀ∂h_i/∂s (K, 4) and L (K,) at ``pose``."""
-        pts, nrm = pose_contour(self.shape, pose)
-        qn = contour_jacobian_n(self.shape, pose, nrm)
+    def _ref_args(self, ref: Appearance | None):
+        if ref is None:
+            return _NO_REF_MEAN, _NO_REF_COV, 0.0
+        if ref.mean.shape != (self.shape.size, 3) or ref.cov.shape != (self.shape.size, 6):
+            raise ValueError(f"appearance for {ref.mean.shape[0]} contour points, the shape has {self.shape.size}")
+        return ref.mean, ref.cov, float(self.params.appearance_weight)
+
+    def normal_equations(self, image: np.ndarray, pose: np.ndarray, sigma_pose: np.ndarray,
+                         ref: Appearance | None = None, turn: float = 0.0, fit_turn: bool = False):
+        """JᵀWJ (P, P), JᵀWE (P,), in-image fraction, n_iᵀ∂h_i/∂s (K, P) and L (K,) at ``pose``
+        (P = 4, or 5 with the turn u as a parameter when ``fit_turn``)."""
+        pts, nrm = pose_contour(self.shape, pose, turn)
+        qn = contour_jacobian_n(self.shape, pose, nrm, turn if fit_turn else None)
+        if not fit_turn and turn:
+            qn = contour_jacobian_n(self.shape, pose, nrm, turn)[:, :4]
         L = self.search_distance(pose, qn, sigma_pose)
         if self.backend == "numba":
             hess, grad, vf = _nb_normal_equations(
                 image, pts, nrm, L, qn, self.dbar, self.w, self.a, self.da, self.blur_r,
-                self.params.colour_floor)
+                self.params.colour_floor, *self._ref_args(ref), self.params.appearance_outlier ** 2)
         else:
-            hess, grad, vf = self._normal_equations_numpy(image, pts, nrm, L, qn)
+            hess, grad, vf = self._normal_equations_numpy(image, pts, nrm, L, qn, ref)
         return hess, grad, vf, qn, L
 
-    def point_llr(self, image: np.ndarray, pose: np.ndarray, L: np.ndarray) -> np.ndarray:
-        pts, nrm = pose_contour(self.shape, pose)
+    def point_llr(self, image: np.ndarray, pose: np.ndarray, L: np.ndarray,
+                  ref: Appearance | None = None, turn: float = 0.0) -> np.ndarray:
+        pts, nrm = pose_contour(self.shape, pose, turn)
         if self.backend == "numba":
-            return _nb_point_llr(image, pts, nrm, L, self.dbar, self.w, self.blur_r,
-                                 self.params.colour_floor)
-        return self._point_llr_numpy(image, pts, nrm, L)
+            return _nb_point_llr(image, pts, nrm, L, self.dbar, self.w, self.blur_lik_r,
+                                 self.params.colour_floor, *self._ref_args(ref))
+        return self._point_llr_numpy(image, pts, nrm, L, ref)
+
+    def appearance(self, image: np.ndarray, pose: np.ndarray, turn: float = 0.0) -> Appearance:
+        """The foreground statistics Ī^F, R̄^F at ``pose`` (fine sampling, fit blur): a reference."""
+        p = self.params
+        pose = np.asarray(pose, dtype=float)
+        L = np.full(self.shape.size, max(p.l_min_px, p.likelihood_l_h * float(pose[2])))
+        pts, nrm = pose_contour(self.shape, pose, turn)
+        if self.backend == "numba":
+            mean, cov = _nb_foreground(image, pts, nrm, L, self.dbar, self.w, self.blur_r, p.colour_floor)
+        else:
+            colours, valid = self.sample(image, pts, nrm, L)
+            m, c = self.moments(self.statistics(colours, valid))
+            mean, cov = m[:, 1].copy(), c[:, 1].copy()
+        return Appearance(mean=mean, cov=cov)
 
 
 def bilinear(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Colours (…, C) at sub-pixel points ``xy`` (…, 2) of an (H, W, C) uint8 image; in-image mask."""
     H, W = image.shape[:2]
     flat = image.reshape(H * W, -1)
-    x = xy[..., 0]
-    y = xy[..., 1]
+    x = np.nan_to_num(xy[..., 0], nan=-1.0)
+    y = np.nan_to_num(xy[..., 1], nan=-1.0)
     valid = (x >= 0.0) & (x <= W - 1.0) & (y >= 0.0) & (y <= H - 1.0)
     x = np.clip(x, 0.0, W - 1.001)
     y = np.clip(y, 0.0, H - 1.001)
@@ -293,7 +388,10 @@ def _nb_sample_stats(image, pts, nrm, L, dbar, w, r, colours, valid, sums):
             x = pts[i, 0] + L[i] * dbar[d] * nrm[i, 0]
             y = pts[i, 1] + L[i] * dbar[d] * nrm[i, 1]
             if not (x >= 0.0 and x <= W - 1.0 and y >= 0.0 and y <= H - 1.0):
-                point_ok = False
+                point_ok = False  # (also true for NaN)
+                if not (x == x and y == y):
+                    x = 0.0
+                    y = 0.0
             x = min(max(x, 0.0), W - 1.001)
             y = min(max(y, 0.0), H - 1.001)
             x0 = int(x)
@@ -374,7 +472,8 @@ def _nb_quad(m, u0, u1, u2, v0, v1, v2):
 
 
 @_njit
-def _nb_normal_equations(image, pts, nrm, L, qn, dbar, w, a, da, r, floor):
+def _nb_normal_equations(image, pts, nrm, L, qn, dbar, w, a, da, r, floor, ref_mean, ref_cov, ref_w,
+                         outlier2):
     """One Gauss–Newton iteration's JᵀWJ and JᵀWE (eqs. 2–8), same arithmetic as the numpy path."""
     K = pts.shape[0]
     S = dbar.shape[0]
@@ -387,12 +486,27 @@ def _nb_normal_equations(image, pts, nrm, L, qn, dbar, w, a, da, r, floor):
     cb = np.empty(6)
     cf = np.empty(6)
     rh = np.empty(6)
-    hess = np.zeros((4, 4))
-    grad = np.zeros(4)
+    P = qn.shape[1]
+    hess = np.zeros((P, P))
+    grad = np.zeros(P)
     nvalid = 0.0
     for i in range(K):
         _nb_moments(sums[i, 0], floor, mb, cb)
         _nb_moments(sums[i, 1], floor, mf, cf)
+        omega = 1.0
+        if ref_w > 0.0:  # robust weight: how far the presenter side is from the reference
+            for c_ in range(6):
+                rh[c_] = cf[c_] + ref_cov[i, c_]
+            d0 = mf[0] - ref_mean[i, 0]
+            d1 = mf[1] - ref_mean[i, 1]
+            d2_ = mf[2] - ref_mean[i, 2]
+            dist2, _ = _nb_quad(rh, d0, d1, d2_, d0, d1, d2_)
+            omega = 1.0 / (1.0 + dist2 / outlier2)
+        if ref_w > 0.0:  # anchor the presenter side to the reference appearance
+            for c_ in range(3):
+                mf[c_] = (1.0 - ref_w) * mf[c_] + ref_w * ref_mean[i, c_]
+            for c_ in range(6):
+                cf[c_] = (1.0 - ref_w) * cf[c_] + ref_w * ref_cov[i, c_]
         u0 = mf[0] - mb[0]
         u1 = mf[1] - mb[1]
         u2 = mf[2] - mb[2]
@@ -413,15 +527,17 @@ def _nb_normal_equations(image, pts, nrm, L, qn, dbar, w, a, da, r, floor):
             c = -da[d] / L[i]                                          # eq. 7
             hk += w[d] * c * c * alpha
             gk += w[d] * c * beta
-        for p in range(4):
+        hk *= omega
+        gk *= omega
+        for p in range(P):
             grad[p] += gk * qn[i, p]
-            for q in range(4):
+            for q in range(P):
                 hess[p, q] += hk * qn[i, p] * qn[i, q]
     return hess, grad, nvalid / (K * S)
 
 
 @_njit
-def _nb_point_llr(image, pts, nrm, L, dbar, w, r, floor):
+def _nb_point_llr(image, pts, nrm, L, dbar, w, r, floor, ref_mean, ref_cov, ref_w):
     """Per-point log-likelihood ratio, two-region vs pooled statistics (see ccd_likelihood)."""
     K = pts.shape[0]
     S = dbar.shape[0]
@@ -441,6 +557,11 @@ def _nb_point_llr(image, pts, nrm, L, dbar, w, r, floor):
     for i in range(K):
         _nb_moments(sums[i, 0], floor, mb, cb)
         _nb_moments(sums[i, 1], floor, mf, cf)
+        if ref_w > 0.0:  # anchor the presenter side to the reference appearance
+            for c_ in range(3):
+                mf[c_] = (1.0 - ref_w) * mf[c_] + ref_w * ref_mean[i, c_]
+            for c_ in range(6):
+                cf[c_] = (1.0 - ref_w) * cf[c_] + ref_w * ref_cov[i, c_]
         for o in range(10):
             pooled[o] = sums[i, 0, o] + sums[i, 1, o]
         _nb_moments(pooled, floor, mp, cp)
@@ -472,17 +593,33 @@ def _nb_point_llr(image, pts, nrm, L, dbar, w, r, floor):
 
 
 @_njit
-def _nb_solve4(a, b):
-    """Solve the 4×4 system a x = b by Gaussian elimination with partial pivoting; ok flag."""
+def _nb_foreground(image, pts, nrm, L, dbar, w, r, floor):
+    """Foreground-side means (K, 3) and covariances (K, 6) at a pose (see CCDModel.appearance)."""
+    K = pts.shape[0]
+    S = dbar.shape[0]
+    colours = np.empty((K, S, 3))
+    valid = np.empty((K, S))
+    sums = np.empty((K, 2, 10))
+    _nb_sample_stats(image, pts, nrm, L, dbar, w, r, colours, valid, sums)
+    mean = np.empty((K, 3))
+    cov = np.empty((K, 6))
+    for i in range(K):
+        _nb_moments(sums[i, 1], floor, mean[i], cov[i])
+    return mean, cov
+
+
+@_njit
+def _nb_solve(a, b):
+    """Solve the small system a x = b by Gaussian elimination with partial pivoting; ok flag."""
+    n = b.shape[0]
     m = a.copy()
     x = b.copy()
-    n = 4
     for col in range(n):
         piv = col
         for r_ in range(col + 1, n):
             if abs(m[r_, col]) > abs(m[piv, col]):
                 piv = r_
-        if abs(m[piv, col]) < 1e-300:
+        if not abs(m[piv, col]) > 1e-300:
             return x, False
         if piv != col:
             for c_ in range(n):
@@ -506,105 +643,168 @@ def _nb_solve4(a, b):
 
 
 @_njit
-def _nb_fit(image, model_pts, model_nrm, mp, mq, s0, cov0, dbar, w, a, da, r, floor,
+def _nb_fit(image, model_pts, model_nrm, ratio, s0, cov0, dbar, w, a, da, r, floor,
             max_iterations, min_iterations, cov_decay, search_sigmas, l_min, l_max_h,
-            damping, tol_px, h_min):
-    """The whole Gauss–Newton loop of :func:`ccd_fit` compiled (same steps as the numpy loop)."""
+            damping, tol_px, h_min, info0, trust2, ref_mean, ref_cov, ref_w, turn_max, outlier2,
+            hold_step):
+    """The whole Gauss–Newton loop of :func:`ccd_fit` compiled (same steps as the numpy loop).
+
+    ``s0`` is (x, y, h, θ) or (x, y, h, θ, u) — with five entries the turn u is fitted too.
+    """
     K = model_pts.shape[0]
+    P = s0.shape[0]
     s = s0.copy()
     sig = cov0.copy()
     pts = np.empty((K, 2))
     nrm = np.empty((K, 2))
-    qn = np.empty((K, 4))
+    qn = np.empty((K, P))
     L = np.empty(K)
-    hess = np.eye(4)
+    hess = np.eye(P)
     vf = 0.0
     converged = False
     k = 0
     for k in range(1, max_iterations + 1):
         c = np.cos(s[3])
         sn = np.sin(s[3])
+        u = s[4] if P == 5 else 0.0
         lmax = max(l_min, l_max_h * s[2])
         for i in range(K):
-            px = model_pts[i, 0]
+            f = np.sqrt(1.0 - u + ratio[i] * ratio[i] * u)        # turn_factor
+            px = model_pts[i, 0] * f
             py = model_pts[i, 1]
+            mx = model_nrm[i, 0] / f
+            my = model_nrm[i, 1]
+            nn = np.sqrt(mx * mx + my * my)
+            mx /= nn
+            my /= nn
             pts[i, 0] = s[0] + s[2] * (c * px - sn * py)
             pts[i, 1] = s[1] + s[2] * (sn * px + c * py)
-            mx = model_nrm[i, 0]
-            my = model_nrm[i, 1]
             nrm[i, 0] = c * mx - sn * my
             nrm[i, 1] = sn * mx + c * my
             qn[i, 0] = nrm[i, 0]
             qn[i, 1] = nrm[i, 1]
-            qn[i, 2] = mp[i]
-            qn[i, 3] = s[2] * mq[i]
+            qn[i, 2] = mx * px + my * py
+            qn[i, 3] = s[2] * (-mx * py + my * px)
+            if P == 5:
+                qn[i, 4] = s[2] * mx * model_pts[i, 0] * (ratio[i] * ratio[i] - 1.0) / (2.0 * f)
             var = 0.0
-            for p_ in range(4):
-                for q_ in range(4):
+            for p_ in range(P):
+                for q_ in range(P):
                     var += qn[i, p_] * sig[p_, q_] * qn[i, q_]
             L[i] = min(max(search_sigmas * np.sqrt(max(var, 0.0)), l_min), lmax)
-        hess, grad, vf = _nb_normal_equations(image, pts, nrm, L, qn, dbar, w, a, da, r, floor)
+        hess, grad, vf = _nb_normal_equations(image, pts, nrm, L, qn, dbar, w, a, da, r, floor,
+                                              ref_mean, ref_cov, ref_w, outlier2)
         lhs = hess.copy()
-        for p_ in range(4):
+        for p_ in range(P):
             lhs[p_, p_] += damping * hess[p_, p_] + 1e-12
-        ds, ok = _nb_solve4(lhs, grad)
-        if not ok:
+        ds, ok = _nb_solve(lhs, grad)
+        finite = True
+        for p_ in range(P):
+            if not (ds[p_] == ds[p_]):
+                finite = False
+        if not ok or not finite:
             break
         biggest = 0.0
         limit = 0.0
         for i in range(K):
-            st = abs(qn[i, 0] * ds[0] + qn[i, 1] * ds[1] + qn[i, 2] * ds[2] + qn[i, 3] * ds[3])
-            biggest = max(biggest, st)
+            st = 0.0
+            for p_ in range(P):
+                st += qn[i, p_] * ds[p_]
+            biggest = max(biggest, abs(st))
             limit = max(limit, L[i])
         if biggest > limit:
-            for p_ in range(4):
+            for p_ in range(P):
                 ds[p_] *= limit / biggest
             biggest = limit
-        for p_ in range(4):
+        for p_ in range(P):
             s[p_] += ds[p_]
+        # trust region: stay within the Mahalanobis radius of the initial pose and covariance
+        m2 = 0.0
+        for p_ in range(P):
+            for q_ in range(P):
+                m2 += (s[p_] - s0[p_]) * info0[p_, q_] * (s[q_] - s0[q_])
+        if m2 > trust2:
+            f = np.sqrt(trust2 / m2)
+            for p_ in range(P):
+                s[p_] = s0[p_] + f * (s[p_] - s0[p_])
         s[2] = max(s[2], h_min)
-        for p_ in range(4):
-            for q_ in range(4):
-                sig[p_, q_] *= cov_decay
-        if k >= min_iterations and biggest < tol_px:
+        if P == 5:
+            s[4] = min(max(s[4], 0.0), turn_max)
+        # exponential decay of the measurement covariance — held while the contour still moves
+        # by more than hold_step of the search distance (coarse stage not converged yet)
+        if biggest < hold_step * limit:
+            for p_ in range(P):
+                for q_ in range(P):
+                    sig[p_, q_] *= cov_decay
+        if k >= min_iterations and biggest < tol_px and limit <= 2.0 * l_min:  # fine stage reached
             converged = True
             break
     return s, hess, k, converged, vf
 
 
 # ---------------------------------------------------------------------- public API
-def ccd_fit(model: CCDModel, image: np.ndarray, pose0: np.ndarray, cov0: np.ndarray) -> CCDResult:
+def ccd_fit(model: CCDModel, image: np.ndarray, pose0: np.ndarray, cov0: np.ndarray,
+            reference: Appearance | None = None, turn: float = 0.0, turn_sigma: float = 0.0) -> CCDResult:
     """Fit the omega contour to ``image`` from ``pose0`` with pose covariance ``cov0`` (eqs. 2–9).
 
     ``image`` is an (H, W, 3) uint8 array in any 3-channel colour order. The sampling distance
     of each contour point starts at ``search_sigmas`` standard deviations of ``cov0`` projected
     on its normal and shrinks with the exponentially decaying covariance (coarse to fine).
+    ``reference`` anchors the presenter side's colours (see :class:`Appearance`). The shape is
+    turned by ``turn`` (u = sin²φ of the presenter's turn away from the camera); with
+    ``turn_sigma`` > 0, u is fitted as a fifth parameter starting there with that std-dev.
     """
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"CCD needs an (H, W, 3) uint8 image, got {image.shape} {image.dtype}")
     p = model.params
     s = np.asarray(pose0, dtype=float).copy()
-    sigma_pose = np.asarray(cov0, dtype=float).copy()
-    if s.shape != (4,) or sigma_pose.shape != (4, 4):
-        raise ValueError(f"pose must be (4,) and covariance (4, 4), got {s.shape} and {sigma_pose.shape}")
-    h_min = 2.0 * p.l_min_px
-    if model.backend == "numba":
-        s, hess, k, converged, valid_frac = _nb_fit(
-            image, model.shape.points, model.shape.normals, model.shape.mp, model.shape.mq, s,
-            sigma_pose, model.dbar, model.w, model.a, model.da, model.blur_r, p.colour_floor,
-            p.max_iterations, p.min_iterations, p.cov_decay, p.search_sigmas, p.l_min_px,
-            p.l_max_h, p.damping, p.tol_px, h_min)
+    cov = np.asarray(cov0, dtype=float)
+    if s.shape != (4,) or cov.shape != (4, 4):
+        raise ValueError(f"pose must be (4,) and covariance (4, 4), got {s.shape} and {cov.shape}")
+    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(cov)) and np.isfinite(turn)):
+        raise ValueError(f"pose and covariance must be finite, got {s} and {cov.tolist()}")
+    fit_turn = turn_sigma > 0
+    turn = float(min(max(turn, 0.0), p.turn_max))
+    if fit_turn:
+        s = np.append(s, turn)
+        sig5 = np.zeros((5, 5))
+        sig5[:4, :4] = cov
+        sig5[4, 4] = turn_sigma ** 2
+        sigma_pose = sig5
     else:
-        hess = np.eye(4)
+        sigma_pose = cov.copy()
+    P = len(s)
+    h_min = 2.0 * p.l_min_px
+    s0 = s.copy()
+    info0 = np.linalg.pinv(sigma_pose)
+    trust2 = float(p.trust_sigmas ** 2) if np.isfinite(p.trust_sigmas) else 1e300
+    if model.backend == "numba":
+        shape = model.shape
+        if fit_turn or turn == 0.0:
+            mpts, mnrm, ratio = shape.points, shape.normals, shape.ratio
+        else:  # a fixed turn: deform once, then fit the four pose parameters
+            mpts, mnrm, _ = shape.turned(turn)
+            ratio = np.ones(shape.size)
+        s, hess, k, converged, valid_frac = _nb_fit(
+            image, mpts, mnrm, ratio, s, sigma_pose, model.dbar, model.w, model.a, model.da,
+            model.blur_r, p.colour_floor, p.max_iterations, p.min_iterations, p.cov_decay,
+            p.search_sigmas, p.l_min_px, p.l_max_h, p.damping, p.tol_px, h_min, info0, trust2,
+            *model._ref_args(reference), p.turn_max, p.appearance_outlier ** 2, p.hold_step)
+    else:
+        hess = np.eye(P)
         converged = False
         valid_frac = 0.0
         k = 0
         for k in range(1, p.max_iterations + 1):
-            hess, grad, valid_frac, qn, L = model.normal_equations(image, s, sigma_pose)
+            u = s[4] if fit_turn else turn
+            hess, grad, valid_frac, qn, L = model.normal_equations(
+                image, s[:4], sigma_pose, reference, turn=u, fit_turn=fit_turn)
             lhs = hess + np.diag(p.damping * np.diag(hess) + 1e-12)
             try:
                 ds = np.linalg.solve(lhs, grad)                        # eq. 8
             except np.linalg.LinAlgError:
+                break
+            if not np.all(np.isfinite(ds)):
                 break
             biggest = float(np.abs(qn @ ds).max())
             limit = float(L.max())
@@ -612,23 +812,33 @@ def ccd_fit(model: CCDModel, image: np.ndarray, pose0: np.ndarray, cov0: np.ndar
                 ds *= limit / biggest
                 biggest = limit
             s = s + ds
+            d = s - s0
+            m2 = float(d @ info0 @ d)
+            if m2 > trust2:  # trust region around the initial pose
+                s = s0 + np.sqrt(trust2 / m2) * d
             s[2] = max(s[2], h_min)
-            sigma_pose = p.cov_decay * sigma_pose                      # exponential decay
-            if k >= p.min_iterations and biggest < p.tol_px:
+            if fit_turn:
+                s[4] = min(max(s[4], 0.0), p.turn_max)
+            if biggest < p.hold_step * limit:  # exponential decay, held while still moving
+                sigma_pose = p.cov_decay * sigma_pose
+            if k >= p.min_iterations and biggest < p.tol_px and limit <= 2.0 * p.l_min_px:
                 converged = True
                 break
     try:
-        cov_out = np.linalg.inv(hess + 1e-9 * np.eye(4))
+        cov_out = np.linalg.inv(hess[:4, :4] + 1e-9 * np.eye(4))
     except np.linalg.LinAlgError:
         cov_out = np.eye(4) * 1e6
-    return CCDResult(pose=np.asarray(s), covariance=cov_out, iterations=int(k),
-                     converged=bool(converged), valid_fraction=float(valid_frac))
+    return CCDResult(pose=np.asarray(s[:4]).copy(), covariance=cov_out, iterations=int(k),
+                     converged=bool(converged), valid_fraction=float(valid_frac),
+                     turn=float(s[4]) if fit_turn else turn)
 
 
-def ccd_likelihood(model: CCDModel, image: np.ndarray, pose: np.ndarray) -> tuple[float, np.ndarray]:
+def ccd_likelihood(model: CCDModel, image: np.ndarray, pose: np.ndarray,
+                   reference: Appearance | None = None, turn: float = 0.0) -> tuple[float, np.ndarray]:
     """P(z | s): how much better the omega contour at ``pose`` explains the pixels than no contour.
 
-    At ``pose`` the samples along each normal (distance L = likelihood_l_h · h) are classified
+    At ``pose`` the samples along each normal (distance L = likelihood_l_h · h, statistics blurred
+    along the contour with the wider ``likelihood_blur_lambda``) are classified
     with the sharp membership of eq. 4 (σ → 0), so eqs. 5–6 give each sample the residual
     E_id = I − Ī_i^{side} under the covariance R̄_i^{side}. Its Gaussian log-likelihood
     ℓ_id = −½(E_idᵀ R̄⁻¹ E_id + log det R̄) is compared with that of the *no-contour* hypothesis,
@@ -640,11 +850,15 @@ def ccd_likelihood(model: CCDModel, image: np.ndarray, pose: np.ndarray) -> tupl
     towards 0 when the presenter leaves or is occluded (Sec. III-E), and does not depend on the
     image size or the number of contour points.
 
+    With a ``reference`` appearance, the presenter side's statistics are blended with it as in
+    the fit (β = appearance_weight), so an outline that separates two colours of which neither is
+    the presenter's (clutter, another person) scores low too. ``turn`` poses the turned shape.
+
     Returns (likelihood, per-point LLR (K,)).
     """
     p = model.params
     pose = np.asarray(pose, dtype=float)
     L = np.full(model.shape.size, max(p.l_min_px, p.likelihood_l_h * float(pose[2])))
-    llr = model.point_llr(image, pose, L)
+    llr = model.point_llr(image, pose, L, reference, turn)
     score = 1.0 - np.exp(-np.maximum(llr, 0.0))
     return float(score.mean()), llr

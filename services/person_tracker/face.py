@@ -4,9 +4,11 @@ The paper's GUI offers "automatic target re-detection … done by frontal face d
 OpenCV's Viola–Jones cascade ``haarcascade_frontalface_default.xml`` shipped in
 ``cv2.data.haarcascades`` and map the face box to an omega pose. The mapping is linear in the
 box: h = k_h · w_face, the neck point lies ``neck_below`` · h below the face-box centre (and
-``neck_right`` · h to its right), θ = 0 (the cascade finds upright faces only). The factors are
-those of the configured presenter proportions (a face box spans about the inner face, not the
-whole head) and are checked against the simulator's renders in the tests.
+``neck_right`` · h to its right), θ = 0 (the cascade finds upright faces only). The defaults
+were measured on the simulated presenter (greenwall_walk, both cameras: h/w = 3.06 ± 0.03, neck
+0.615 ± 0.006 h below the box centre); the cascade's box spans the inner face (≈ 0.11 m), not
+the whole head, so real footage may want its own factors (they are settings). The CCD refines
+the pose from there, starting with the re-initialization uncertainty of the Kalman settings.
 
 The only I/O is loading the cascade file once, when a :class:`FaceDetector` is constructed.
 """
@@ -27,8 +29,8 @@ CASCADE_FILE = "haarcascade_frontalface_default.xml"
 class FaceBoxMapping:
     """Face box (left, top, width, height) → omega pose; lengths in units of h or face width."""
 
-    h_per_face_width: float = 2.0   # h / w_face
-    neck_below: float = 0.62        # neck point below the face-box centre, in units of h
+    h_per_face_width: float = 3.06  # h / w_face
+    neck_below: float = 0.615       # neck point below the face-box centre, in units of h
     neck_right: float = 0.0         # neck point right of the face-box centre, in units of h
 
 
@@ -55,8 +57,8 @@ def pose_to_face_box(pose: np.ndarray, mapping: FaceBoxMapping | None = None) ->
 class FaceDetector:
     """Viola–Jones frontal faces, largest (or nearest to a hint) first."""
 
-    def __init__(self, cascade_dir: str | None = None, scale_factor: float = 1.1,
-                 min_neighbors: int = 4, min_size_px: int = 20,
+    def __init__(self, cascade_dir: str | None = None, scale_factor: float = 1.05,
+                 min_neighbors: int = 4, min_size_px: int = 20, equalize: bool = False,
                  mapping: FaceBoxMapping | None = None) -> None:
         path = Path(cascade_dir or cv2.data.haarcascades) / CASCADE_FILE
         self.cascade = cv2.CascadeClassifier(str(path))
@@ -66,12 +68,14 @@ class FaceDetector:
         self.scale_factor = scale_factor
         self.min_neighbors = min_neighbors
         self.min_size_px = min_size_px
+        self.equalize = equalize  # histogram equalization: helps dim footage, hurts the studio's
         self.mapping = mapping or FaceBoxMapping()
 
     def detect(self, image: np.ndarray) -> list[tuple[int, int, int, int]]:
         """Face boxes (left, top, width, height) in an (H, W, 3) or (H, W) uint8 image, largest first."""
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-        gray = cv2.equalizeHist(gray)
+        if self.equalize:
+            gray = cv2.equalizeHist(gray)
         found = self.cascade.detectMultiScale(
             gray, scaleFactor=self.scale_factor, minNeighbors=self.min_neighbors,
             minSize=(self.min_size_px, self.min_size_px))

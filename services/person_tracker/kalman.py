@@ -32,9 +32,9 @@ MotionModel = Literal["brownian", "constant_velocity"]
 class PoseFilterSettings:
     motion_model: MotionModel = "brownian"
     # process noise: std-dev per √s (Brownian: of the pose; constant velocity: of the velocity)
-    q_pos_h: float = 1.2        # x, y, in units of h
-    q_scale_h: float = 0.35     # h, in units of h
-    q_theta: float = 0.6        # θ, rad
+    q_pos_h: float = 0.5        # x, y, in units of h
+    q_scale_h: float = 0.1      # h, in units of h
+    q_theta: float = 0.3        # θ, rad
     # measurement noise of the CCD pose (std-dev)
     r_pos_h: float = 0.012
     r_scale_h: float = 0.012

@@ -116,12 +116,12 @@ class TrackerApp:
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
-        if self.lockstep:
-            self._token = self.svc.session.liveliness().declare_token(keys.lockstep_consumer(self.consumer))
         self.svc.subscribe(keys.tracker_command(self.camera), TrackerCommand, self._on_command)
         self._worker = threading.Thread(target=self._work, name=f"tracker-{self.camera}", daemon=True)
         self._worker.start()
         self.source.start(self._on_frame)
+        if self.lockstep:  # last: the lockstep clock waits for us once we can take frames
+            self._token = self.svc.declare_token(keys.lockstep_consumer(self.consumer))
 
     def close(self) -> None:
         self.source.stop()
@@ -129,12 +129,7 @@ class TrackerApp:
             self._mail_lock.notify_all()
         if self._worker is not None:
             self._worker.join(timeout=5.0)
-        if self._token is not None:
-            try:
-                self._token.undeclare()
-            except Exception:  # session already closing
-                pass
-            self._token = None
+        self._token = None  # undeclared by Service.close() with the other declarations
 
     # ------------------------------------------------------------------ inputs (any thread)
     def _on_frame(self, frame: Frame) -> None:
@@ -171,7 +166,8 @@ class TrackerApp:
                 self.process(frame)
             except Exception as exc:  # keep serving: one bad frame must not end the tracker
                 self.svc.counters["frame_errors"] += 1
-                self._rate_limited_event("fault", f"frame {frame.seq}: {type(exc).__name__}: {exc}")
+                self._rate_limited_event("fault", type(exc).__name__,
+                                         f"frame {frame.seq}: {type(exc).__name__}: {exc}")
             finally:
                 if self.lockstep:
                     self._ack(frame.seq)
@@ -179,10 +175,12 @@ class TrackerApp:
     def _ack(self, seq: int) -> None:
         self._ack_pub.put(LockstepAck(consumer=self.consumer, seq=int(seq)))
 
-    def _rate_limited_event(self, kind: str, reason: str, **fields: Any) -> None:
+    def _rate_limited_event(self, kind: str, what: str, reason: str, **fields: Any) -> None:
+        """An Event per kind and cause at most once a second (a stream of bad frames is one story)."""
         now = time.monotonic()
-        if now - self._bad_last.get(kind + reason[:40], -1e9) >= 1.0:
-            self._bad_last[kind + reason[:40]] = now
+        key = f"{kind}:{what}"
+        if now - self._bad_last.get(key, -1e9) >= 1.0:
+            self._bad_last[key] = now
             self.svc.event(kind, reason, camera=self.camera, **fields)
 
     def _check(self, frame: Frame) -> str | None:
@@ -244,7 +242,7 @@ class TrackerApp:
         bad = self._check(frame)
         if bad is not None:
             self.svc.counters["bad_frames"] += 1
-            self._rate_limited_event("bad_frame", f"frame {frame.seq} dropped: {bad}",
+            self._rate_limited_event("bad_frame", bad, f"frame {frame.seq} dropped: {bad}",
                                      data={"seq": frame.seq, "width": frame.width, "height": frame.height,
                                            "pixel_format": frame.pixel_format})
             return None

@@ -11,14 +11,24 @@ One frame of the paper's top pipeline (Fig. 4):
 5. the likelihood P(z | s̄_t) of the estimate, :func:`ccd.ccd_likelihood`, published with every
    track for the loss test of Sec. III-E.
 
+Additions to the paper's pipeline (each measured on the simulator's scenarios, see ccd.py):
+the presenter's appearance along the contour is learnt on the first frame after every
+(re)initialization and adapted slowly (``appearance_rate``, only while the likelihood stays
+within ``appearance_gate`` of its first value); the presenter's turn u is fitted with the pose
+and carried to the next frame; and an *occlusion test* refuses a CCD pose whose likelihood is
+below ``occlusion_ratio`` of the reference — a prop or a person in front, or the presenter gone —
+so the filter coasts on its prediction instead of following the occluder.
+
 Pure: images and times in, :class:`TrackEstimate` out; no clock, no I/O. Face re-detection
 (Sec. III-B) enters as a list of candidate poses from :mod:`face`.
 
-Status: ``initializing`` until a pose is given, ``tracking`` while the estimate is a usable pose,
-``lost`` when it leaves the image (neck point more than ``lost_margin_h``·h outside, or fewer than
-``min_valid_fraction`` of the CCD samples inside) or its scale leaves [h_min_px, h_max_frac·H];
-``stopped`` after :meth:`PersonTracker.stop`. Declaring loss from the likelihood is the handover's
-job (issue 7); ``lost_likelihood`` > 0 lets a stand-alone tracker do it as well.
+Status: ``initializing`` until a pose is given; ``tracking``; ``lost`` after ``lost_after_frames``
+refused fits in a row (fitting goes on, so a presenter reappearing near the held pose is taken
+up again), or when the estimate leaves the image (neck point more than ``lost_margin_h``·h
+outside, fewer than ``min_valid_fraction`` of the contour's normals inside, or the scale outside
+[h_min_px, h_max_frac·H]) — then the pose is held until re-initialized; ``stopped`` after
+:meth:`PersonTracker.stop`. The loss test proper (P < 10 % P_ref) is the handover's (issue 7);
+``lost_likelihood`` > 0 lets a stand-alone tracker apply a fixed threshold as well.
 """
 from __future__ import annotations
 
@@ -26,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .ccd import CCDModel, CCDParams, ccd_fit, ccd_likelihood
+from .ccd import Appearance, CCDModel, CCDParams, ccd_fit, ccd_likelihood
 from .kalman import PoseFilter, PoseFilterSettings
 from .omega import OmegaProportions, OmegaShape
 
@@ -47,6 +57,12 @@ class TrackerSettings:
     h_min_px: float = 8.0
     h_max_frac: float = 1.5
     lost_likelihood: float = 0.0     # > 0: also lost when P(z | s̄) falls below this
+    appearance_rate: float = 0.02    # per-frame adaptation of the presenter's reference appearance
+    appearance_gate: float = 0.8     # … only while P(z | s̄) ≥ this share of its value at capture
+    likelihood_uses_appearance: bool = True
+    turn_sigma: float = 0.15         # per-frame std-dev of the presenter's turn u = sin²φ; 0: never turn
+    occlusion_ratio: float = 0.5     # a fit below this share of the reference likelihood is not taken
+    lost_after_frames: int = 25      # this many refused fits in a row: status lost (fitting goes on)
 
     def __post_init__(self) -> None:
         if self.contour_points < 8 or self.contour_points % 2:
@@ -55,6 +71,8 @@ class TrackerSettings:
                      "h_max_frac"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if not 0 <= self.appearance_rate <= 1 or not 0 <= self.appearance_gate <= 1:
+            raise ValueError("appearance_rate and appearance_gate must be in [0, 1]")
         if not 0 <= self.min_valid_fraction <= 1 or not 0 <= self.lost_likelihood < 1:
             raise ValueError("min_valid_fraction must be in [0, 1] and lost_likelihood in [0, 1)")
 
@@ -83,6 +101,12 @@ class PersonTracker:
         self.filter = PoseFilter(st.filter)
         self.running = True
         self.status = "initializing"
+        self.reference: Appearance | None = None  # the presenter's colours along the contour
+        self.turn = 0.0                           # u = sin²φ, the presenter's turn from the camera
+        self.occluded = False                     # the last fit was refused by the occlusion test
+        self._refused = 0                         # consecutive frames without an accepted fit
+        self._holding = False                     # lost out of the image: hold, fit no more
+        self._reference_likelihood = 0.0
         self._last: TrackEstimate | None = None
 
     # ------------------------------------------------------------------ control
@@ -97,6 +121,10 @@ class PersonTracker:
     def init(self, pose: np.ndarray, t: float, sigma: np.ndarray | None = None) -> None:
         """(Re)initialize at ``pose`` (x, y, h, θ) at time ``t``; std-devs default to the settings'."""
         self.filter.initialize(pose, t, sigma)
+        self.reference = None  # learnt again on the first frame after (re)initialization
+        self.turn = 0.0
+        self._refused = 0
+        self._holding = False
         if self.running:
             self.status = "tracking"
 
@@ -128,7 +156,18 @@ class PersonTracker:
         return -m <= x <= W + m and -m <= y <= H + m
 
     def likelihood(self, image: np.ndarray, pose: np.ndarray) -> float:
-        return ccd_likelihood(self.model, image, pose)[0]
+        ref = self.reference if self.settings.likelihood_uses_appearance else None
+        return ccd_likelihood(self.model, image, pose, ref, self.turn)[0]
+
+    def _learn_appearance(self, image: np.ndarray, pose: np.ndarray, lik: float) -> None:
+        st = self.settings
+        if self.reference is None:
+            self.reference = self.model.appearance(image, pose, self.turn)
+            self._reference_likelihood = lik
+        elif (st.appearance_rate > 0 and not self.occluded
+              and lik >= st.appearance_gate * self._reference_likelihood):
+            self.reference = self.reference.blend(self.model.appearance(image, pose, self.turn),
+                                                  st.appearance_rate)
 
     def step(self, image: np.ndarray, t: float) -> TrackEstimate:
         """Track one (H, W, 3) uint8 frame taken at time ``t`` (seconds)."""
@@ -139,7 +178,7 @@ class PersonTracker:
             cov = self.filter.covariance if self.filter.initialized else np.zeros((4, 4))
             lik = self.likelihood(image, pose) if self.filter.initialized and self._pose_ok(pose, image.shape) else 0.0
             return self._emit(status, t, pose, cov, lik, 0, None, False)
-        if self.status == "lost":  # hold the last pose until re-initialized
+        if self._holding:  # the estimate left the image: hold it until re-initialized
             pose = self.filter.pose
             lik = self.likelihood(image, pose) if self._pose_ok(pose, image.shape) else 0.0
             return self._emit("lost", t, pose, self.filter.covariance, lik, 0, None, False)
@@ -149,7 +188,8 @@ class PersonTracker:
         floor = np.array([st.search_floor_h * h, st.search_floor_h * h, st.search_floor_h * h,
                           st.search_floor_theta]) ** 2
         cov0 = prior_cov + np.diag(floor)
-        res = ccd_fit(self.model, image, prior, cov0)
+        res = ccd_fit(self.model, image, prior, cov0, self.reference, turn=self.turn,
+                      turn_sigma=st.turn_sigma)
         z = res.pose
         accepted = False
         if self._pose_ok(z, image.shape) and res.valid_fraction >= st.min_valid_fraction:
@@ -157,16 +197,34 @@ class PersonTracker:
             innov[3] = (innov[3] + np.pi) % (2 * np.pi) - np.pi
             S = prior_cov + self.filter.measurement_noise(z[2])
             d2 = float(innov @ np.linalg.solve(S, innov))
-            if d2 <= st.gate_chi2:
+            # occlusion test: a fit whose likelihood fell far below the reference's is not the
+            # presenter's outline (a prop or a person in front, or the presenter gone) — coast
+            seen = True
+            if self.reference is not None and st.occlusion_ratio > 0:
+                ref = self.reference if st.likelihood_uses_appearance else None
+                lik_z = ccd_likelihood(self.model, image, z, ref, res.turn)[0]
+                seen = lik_z >= st.occlusion_ratio * self._reference_likelihood
+            if d2 <= st.gate_chi2 and seen:
                 self.filter.update(z)
+                self.turn = res.turn
                 accepted = True
+            self.occluded = not seen
         pose, cov = self.filter.pose, self.filter.covariance
-        status = "tracking"
+        self._refused = 0 if accepted else self._refused + 1
+        status = "tracking" if self._refused < st.lost_after_frames else "lost"
         lik = 0.0
         if not self._pose_ok(pose, image.shape) or res.valid_fraction < st.min_valid_fraction:
             status = "lost"
+            self._holding = True
         else:
+            fresh = self.reference is None
+            if fresh:  # first frame after (re)initialization: the appearance comes from this fit
+                self._learn_appearance(image, pose, 0.0)
             lik = self.likelihood(image, pose)
+            if fresh:
+                self._reference_likelihood = lik
+            else:
+                self._learn_appearance(image, pose, lik)
             if st.lost_likelihood > 0 and lik < st.lost_likelihood:
                 status = "lost"
         self.status = status

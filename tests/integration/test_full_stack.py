@@ -38,6 +38,7 @@ def studio():
         lockstep=True, scenario="integration_show", seed=3,
         studio_overrides={"router_mode": "process",
                           "rundown_file": str(REPO_ROOT / "tests" / "data" / "integration_rundown.yaml")},
+        params={"overhead": {"learn_at": [0.9, 0.5, 0.0]}, "rundown": {"take_first": True}},
         env={"STUDIO_API_TOKEN": TOKEN}, robot_states="all", lockstep_timeout_s=10.0)
     with run:
         yield run

@@ -1,0 +1,499 @@
+"""``studio bench closed-loop``: the whole loop of paper Sec. III (Fig. 2) in the simulator (issue 6 §4).
+
+The sim in lockstep with both robots (RX-160L ``rx160l``/cam1, RX-90 ``rx90``/cam2), the real
+person trackers (one per TV camera), the overhead tracker, the handover service, both robot
+controllers and the run-down service, all as processes of ``studio up`` (bench/harness.py), on
+``greenwall_walk`` and ``cluttered_walk``. The run-down written for the bench has one scene on
+air from the start whose ROI lies on the left third of both images (the sample show's
+``left_third``: x 0.24–0.42 around the 1/3 line, y 0.32–0.48, presenter height 0.22 of the image).
+The scenario's scripted camera operators only place the cameras at frame 0 (on the presenter,
+centred); the controllers' first RobotCommand takes over. The overhead tracker learns its
+reference at the presenter's start mark of the scenario (the operator's "learn at this floor
+mark"); nothing reads the truth except this scoring.
+
+Rows per scenario × robot (../shared/BENCHMARKS.md, closed_loop), all from the simulator's truth:
+
+- evaluated frames: truth visible fraction ≥ 0.8 and sim time ≥ t_track + transition_s, where
+  t_track is the camera's first ``Track2D`` with status tracking (before that no controller can
+  act: start-up is the handover bench's business) and transition_s the scene's transition time
+  (its settle allowance, BENCHMARKS.md "ROI hold");
+- ``roi_hold_pct``: evaluated frames whose true reference point (neck, x/W, y/H) is inside the ROI;
+- ``framing_err_mean_norm``: mean distance of that point to the ROI rectangle (0 inside), in
+  image-width units (the vertical part scaled by H/W);
+- ``height_within_10pct_pct``: evaluated frames with |h/H − target| ≤ 10 % of the target;
+- ``reaction_delay_ms`` (sim time): median over reaction events of (t_move − t_exit). t_exit is
+  when the true reference point leaves the ROI (linear interpolation between the two frames around
+  the crossing) after ≥ 0.3 s inside; t_move is the first 4 ms robot tick at which some joint of
+  that robot moves faster than 0.2 °/s after ≥ 0.1 s of standstill, searched in
+  [t_exit − 0.3 s, t_exit + 1.5 s]. An event whose robot was already moving 0.3 s before t_exit is
+  no reaction and is skipped. Negative values mean the controller started before the presenter
+  left the ROI (the framing law's look-ahead). This is the paper's "delay when the robot reacts to
+  fast movements" measured where a deadband controller has to react. Also reported:
+  ``reaction_events`` and ``reaction_xcorr_ms`` — the lag (0…800 ms, 4 ms steps, parabolic peak)
+  maximizing the cross-correlation of the presenter's bearing rate seen from the camera (truth
+  neck point, horizontal) with the camera's pan rate (optical axis yaw from ``RobotState``, 250 Hz),
+  both smoothed over 40 ms, over the evaluated span (null when neither moves enough);
+- ``max_joint_speed_ratio`` / ``max_joint_accel_ratio``: max over joints and 4 ms ticks of |q̇|/q̇_max
+  and |Δq̇/Δt|/q̈_max (RobotState at 250 Hz vs robot_sim.kinematics limits, narrowed by the config);
+- ``limit_violations``: the sim's robot fault count (RobotState.faults, last − first), every
+  position, speed or acceleration setpoint beyond a limit, plus refused commands;
+- ``keepout_violations``: frames at which some point along the robot's links
+  (services/robot_controller/safety.link_points) is horizontally closer than the keep-out radius
+  (controller param, default 1.0 m) to the presenter's TRUE position;
+- ``latency_frame_to_command_p50_ms`` / ``_p99_ms``: wall clock, from a separate real-time run of
+  greenwall_walk (sim with the two TV cameras, trackers, controllers, run-down; the first 2 s of
+  tracking skipped as start-up): per frame k, the first RobotCommand naming k as its source frame
+  (``source_frame_seq``), ``command.wall_time`` − the frame's arrival on the bus (an observer
+  client subscribed to the camera's frames, like the tracker), i.e. transport + tracking +
+  control cycle + command. Extra: ``latency_stamp_to_command_p50_ms``/``_p99_ms`` from the frame's
+  own ``wall_time`` stamp, which the simulator takes *before* rendering all cameras of that frame
+  (so it adds the simulated camera's render time — seconds-scale on a loaded 2-core machine —
+  which a real camera's exposure stamp would not).
+
+``--quick``: fewer frames (≈ 2 minutes in all); default: longer spans of both scenarios.
+Output: the table (README-ready), ``bench/results/closed_loop.json``, and
+``bench/results/closed_loop_framing.png`` (framing error over sim time per scenario and robot).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from bench import common
+from bench.harness import HarnessError, StudioRun
+
+SCENARIOS = ("greenwall_walk", "cluttered_walk")
+ROBOTS = ("rx160l", "rx90")
+LOOP_SERVICES = ["sim", "tracker_cam1", "tracker_cam2", "overhead", "handover",
+                 "controller_rx160l", "controller_rx90", "rundown"]
+LATENCY_SERVICES = ["sim", "tracker_cam1", "tracker_cam2", "controller_rx160l", "controller_rx90", "rundown"]
+LEFT_THIRD = [0.24, 0.32, 0.42, 0.48]  # deploy/rundowns/sample_show.yaml, scene left_third
+RIGHT_THIRD = [0.58, 0.32, 0.76, 0.48]  # … scene right_third
+TARGET_HEIGHT = 0.22
+DEFAULT_FRAMES, QUICK_FRAMES = 225, 75
+DEFAULT_RT_S, QUICK_RT_S = 20.0, 6.0
+VISIBLE = 0.8
+MOVE_RAD_S = math.radians(0.2)
+COLUMNS = ["scenario", "robot", "frames", "roi_hold_pct", "framing_err_mean_norm", "reaction_delay_ms",
+           "height_within_10pct_pct", "max_joint_speed_ratio", "max_joint_accel_ratio", "limit_violations",
+           "keepout_violations", "latency_frame_to_command_p50_ms", "latency_frame_to_command_p99_ms"]
+
+
+# ------------------------------------------------------------------------------ studio set-up
+def camera_scene(roi: list[float], target: float = TARGET_HEIGHT, **kw: Any) -> dict[str, Any]:
+    return {"roi": list(roi), "target_height": target, **kw}
+
+
+def write_rundown(path: Path, scenes: list[dict[str, Any]], rundown_id: str = "bench") -> Path:
+    path.write_text(yaml.safe_dump({"id": rundown_id, "name": f"{rundown_id} (written by the bench)",
+                                    "scenes": scenes}, sort_keys=False))
+    return path
+
+
+def left_third_rundown(path: Path) -> Path:
+    return write_rundown(path, [{"id": "left_third", "name": "presenter on the left third", "transition_s": 1.5,
+                                 "cameras": {"cam1": camera_scene(LEFT_THIRD), "cam2": camera_scene(LEFT_THIRD)}}],
+                         "bench_closed_loop")
+
+
+def loop_params(scenario: str, rundown: Path) -> dict[str, dict[str, Any]]:
+    """Service params of a closed-loop run: the run-down seeded and its first scene on air, the
+    overhead reference learned at the scenario's start mark."""
+    from robot_sim.scenario import load_scenario
+
+    x, y = load_scenario(scenario).presenter.start
+    return {"rundown": {"seed_file": str(rundown), "take_first": True},
+            "overhead": {"learn_at": [float(x), float(y), 0.0]}}
+
+
+def run_studio(run: StudioRun, wall_timeout: float, progress: str = "") -> StudioRun:
+    t0 = time.monotonic()
+    with run:
+        last = -10.0
+        while not run.wait_end(5.0):
+            if time.monotonic() - t0 > wall_timeout:
+                print(f"  {progress}: wall-clock budget of {wall_timeout:.0f} s spent at sim time "
+                      f"{run.sim_time:.2f} s; stopping", file=sys.stderr)
+                break
+            if time.monotonic() - last >= 30:
+                last = time.monotonic()
+                print(f"  {progress}: frame {run.frames_seen}, sim {run.sim_time:.2f} s, "
+                      f"wall {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+        run.cpu = run.cpu_seconds()
+        run.wall_s = time.monotonic() - t0
+    if run.leftover():
+        raise HarnessError(f"processes left behind: {run.leftover()}")
+    return run
+
+
+# ------------------------------------------------------------------------------ truth series
+@dataclass
+class Series:
+    """One camera's truth per frame: sim time, normalized reference point, h/H, visibility."""
+
+    t: np.ndarray
+    seq: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    hn: np.ndarray
+    vis: np.ndarray
+    aspect: float  # H / W
+
+
+def truth_series(run: StudioRun, camera: str) -> Series:
+    cam = run.studio.robot_for_camera(camera).camera
+    W, H = cam.width, cam.height
+    recs = sorted({r.msg.frame_seq: r.msg for r in run.truth_camera.get(camera, [])}.items())
+    ms = [m for _, m in recs]
+    return Series(t=np.array([m.sim_time for m in ms]), seq=np.array([m.frame_seq for m in ms]),
+                  u=np.array([m.x / W for m in ms]), v=np.array([m.y / H for m in ms]),
+                  hn=np.array([m.h / H for m in ms]), vis=np.array([m.visible_fraction for m in ms]),
+                  aspect=H / W)
+
+
+def inside(u, v, roi) -> np.ndarray:
+    x0, y0, x1, y1 = roi
+    return (np.asarray(u) >= x0) & (np.asarray(u) <= x1) & (np.asarray(v) >= y0) & (np.asarray(v) <= y1)
+
+
+def roi_distance(u, v, roi, aspect: float) -> np.ndarray:
+    """Distance to the ROI rectangle in image-width units (0 inside)."""
+    x0, y0, x1, y1 = roi
+    u, v = np.asarray(u), np.asarray(v)
+    dx = np.maximum.reduce([x0 - u, np.zeros_like(u), u - x1])
+    dy = np.maximum.reduce([y0 - v, np.zeros_like(v), v - y1]) * aspect
+    return np.hypot(dx, dy)
+
+
+def height_ok(hn, target: float, tol: float = 0.10) -> np.ndarray:
+    return np.abs(np.asarray(hn) - target) <= tol * target
+
+
+def first_tracking(run: StudioRun, camera: str, after: float = -1.0) -> float | None:
+    ts = [r.msg.sim_time for r in run.track2d.get(camera, []) if r.msg.status == "tracking" and r.msg.sim_time >= after]
+    return min(ts) if ts else None
+
+
+def robot_arrays(run: StudioRun, robot: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    recs = sorted((r.msg for r in run.robot_state.get(robot, [])), key=lambda m: m.sim_time)
+    if not recs:
+        return np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6)), []
+    return (np.array([m.sim_time for m in recs]), np.array([m.q for m in recs]),
+            np.array([m.qd for m in recs]), recs)
+
+
+def robot_model(run: StudioRun, robot: str):
+    from robot_sim import kinematics as K
+
+    r = run.studio.robot(robot)
+    return K.model(r.model).narrowed(r.limits_deg, r.max_speed_dps), K.base_transform(r.base.xyz, r.base.yaw_deg)
+
+
+# ------------------------------------------------------------------------------ metrics
+def joint_ratios(t: np.ndarray, qd: np.ndarray, model) -> tuple[float | None, float | None]:
+    if len(t) < 2:
+        return None, None
+    speed = float(np.max(np.abs(qd) / model.max_speed))
+    dt = np.diff(t)
+    ok = (dt > 1e-4) & (dt < 0.0045)  # consecutive 4 ms ticks only
+    if not np.any(ok):
+        return speed, None
+    acc = np.abs(np.diff(qd, axis=0)[ok] / dt[ok, None])
+    return speed, float(np.max(acc / model.max_accel))
+
+
+def keepout_frames(run: StudioRun, robot: str, radius: float) -> tuple[int, float]:
+    """(frames with a link point horizontally within ``radius`` of the true presenter, min clearance m)."""
+    from services.robot_controller.safety import link_points
+
+    m, base_T = robot_model(run, robot)
+    pres = {r.msg.seq: (r.msg.x, r.msg.y) for r in run.truth_presenter}
+    states = {}
+    for r in run.robot_state.get(robot, []):
+        k = r.msg.sim_time * run.fps
+        if abs(k - round(k)) < 1e-6:
+            states[int(round(k))] = r.msg.q
+    seqs = sorted(set(pres) & set(states))
+    if not seqs:
+        return 0, math.inf
+    P = link_points(m, np.array([states[s] for s in seqs]), base_T)
+    xy = np.array([pres[s] for s in seqs])
+    d = np.linalg.norm(P[:, :, :2] - xy[:, None, :], axis=2).min(axis=1)
+    return int(np.sum(d < radius)), float(d.min())
+
+
+def reaction_events(s: Series, roi, t_from: float, t_rs: np.ndarray, qd: np.ndarray) -> list[float]:
+    """Reaction delays (s) at ROI exits of the true reference point, see the module docstring."""
+    if len(s.t) < 3 or len(t_rs) < 3:
+        return []
+    ins = inside(s.u, s.v, roi)
+    moving = np.max(np.abs(qd), axis=1) > MOVE_RAD_S
+    out = []
+    last_out_t = -math.inf
+    for i in range(1, len(s.t)):
+        if not (ins[i - 1] and not ins[i]) or s.t[i] < t_from:
+            if not ins[i]:
+                last_out_t = s.t[i]
+            continue
+        if s.t[i - 1] - last_out_t < 0.3:  # not ≥ 0.3 s inside before this exit
+            last_out_t = s.t[i]
+            continue
+        last_out_t = s.t[i]
+        # crossing time by linear interpolation of the distance to the ROI edge
+        x0, y0, x1, y1 = roi
+        def edge_margin(u, v):
+            return min(u - x0, x1 - u, v - y0, y1 - v)
+        a, b = edge_margin(s.u[i - 1], s.v[i - 1]), edge_margin(s.u[i], s.v[i])
+        t_exit = s.t[i - 1] + (s.t[i] - s.t[i - 1]) * (a / (a - b) if a != b else 1.0)
+        lo, hi = t_exit - 0.3, t_exit + 1.5
+        j0 = int(np.searchsorted(t_rs, lo))
+        if j0 >= len(t_rs) or moving[j0]:
+            continue  # already moving: not a reaction to this exit
+        js = np.nonzero(moving[j0:] & (t_rs[j0:] <= hi))[0]
+        if js.size == 0:
+            continue
+        j = j0 + int(js[0])
+        rest_from = int(np.searchsorted(t_rs, t_rs[j] - 0.1))
+        if np.any(moving[rest_from:j]):
+            continue
+        out.append(float(t_rs[j] - t_exit))
+    return out
+
+
+def _yaw_of_quat(q: list[float]) -> float:
+    """Yaw (about world z) of the optical axis (camera z) of a pose (qx, qy, qz, qw)."""
+    x, y, z, w = q
+    zx = 2 * (x * z + w * y)
+    zy = 2 * (y * z - w * x)
+    return math.atan2(zy, zx)
+
+
+def reaction_xcorr(run: StudioRun, robot: str, t_from: float, t_to: float, max_lag_s: float = 0.8) -> float | None:
+    """Lag (s) maximizing the cross-correlation of presenter bearing rate and camera pan rate."""
+    recs = sorted((r.msg for r in run.robot_state.get(robot, [])), key=lambda m: m.sim_time)
+    recs = [m for m in recs if t_from <= m.sim_time <= t_to]
+    pres = sorted((r.msg for r in run.truth_presenter), key=lambda m: m.sim_time)
+    if len(recs) < 100 or len(pres) < 5:
+        return None
+    dt = 0.004
+    tg = np.arange(recs[0].sim_time, recs[-1].sim_time, dt)
+    if len(tg) < int(2 * max_lag_s / dt):
+        return None
+    t_rs = np.array([m.sim_time for m in recs])
+    yaw = np.unwrap([_yaw_of_quat(m.camera_pose[3:]) for m in recs])
+    cam = np.array([m.camera_pose[:3] for m in recs])
+    tp = np.array([m.sim_time for m in pres])
+    neck = np.array([m.neck for m in pres])
+    yaw_g = np.interp(tg, t_rs, yaw)
+    cx, cy = np.interp(tg, t_rs, cam[:, 0]), np.interp(tg, t_rs, cam[:, 1])
+    nx, ny = np.interp(tg, tp, neck[:, 0]), np.interp(tg, tp, neck[:, 1])
+    bearing = np.unwrap(np.arctan2(ny - cy, nx - cx))
+    k = max(1, int(round(0.04 / dt)))
+    box = np.ones(k) / k
+    wp = np.convolve(np.gradient(bearing, dt), box, mode="same")
+    wc = np.convolve(np.gradient(yaw_g, dt), box, mode="same")
+    if np.std(wp) < math.radians(1.0) or np.std(wc) < math.radians(0.5):
+        return None
+    wp, wc = wp - wp.mean(), wc - wc.mean()
+    lags = np.arange(0, int(max_lag_s / dt) + 1)
+    n = len(tg)
+    cc = np.array([np.dot(wp[: n - L], wc[L:]) / math.sqrt(np.dot(wp[: n - L], wp[: n - L]) * np.dot(wc[L:], wc[L:]) + 1e-30)
+                   for L in lags])
+    i = int(np.argmax(cc))
+    frac = 0.0
+    if 0 < i < len(cc) - 1:
+        a, b, c = cc[i - 1], cc[i], cc[i + 1]
+        den = a - 2 * b + c
+        frac = 0.5 * (a - c) / den if den != 0 else 0.0
+    return float((i + frac) * dt)
+
+
+def scene_of(run: StudioRun, camera: str):
+    """(CameraScene, transition_s) of the first scene on air."""
+    for r in run.active_scene:
+        cs = r.msg.cameras.get(camera)
+        if cs is not None:
+            return cs, r.msg.transition_s
+    raise HarnessError(f"no ActiveScene for {camera} was seen (run-down service log: "
+                       f"{run.service_log('rundown')[-5:]})")
+
+
+def loop_rows(run: StudioRun, scenario: str, keepout_radius: float = 1.0) -> tuple[list[dict], dict]:
+    rows, plot = [], {}
+    for robot in ROBOTS:
+        camera = run.studio.robot(robot).camera.id
+        cs, transition = scene_of(run, camera)
+        s = truth_series(run, camera)
+        t_track = first_tracking(run, camera)
+        t_from = (t_track if t_track is not None else math.inf) + transition
+        ev = (s.t >= t_from) & (s.vis >= VISIBLE)
+        t_rs, _q, qd, recs = robot_arrays(run, robot)
+        model, _ = robot_model(run, robot)
+        speed, accel = joint_ratios(t_rs, qd, model)
+        delays = reaction_events(s, cs.roi, t_from, t_rs, qd)
+        ko, clearance = keepout_frames(run, robot, keepout_radius)
+        err = roi_distance(s.u, s.v, cs.roi, s.aspect)
+        n = int(ev.sum())
+        rows.append({
+            "scenario": scenario, "robot": robot, "camera": camera, "frames": int(len(s.t)),
+            "evaluated_frames": n,
+            "roi_hold_pct": float(100 * inside(s.u, s.v, cs.roi)[ev].mean()) if n else None,
+            "framing_err_mean_norm": float(err[ev].mean()) if n else None,
+            "reaction_delay_ms": float(1000 * np.median(delays)) if delays else None,
+            "reaction_events": len(delays),
+            "reaction_xcorr_ms": (lambda x: None if x is None else 1000 * x)(
+                reaction_xcorr(run, robot, t_from, float(s.t[-1]) if len(s.t) else 0.0)),
+            "height_within_10pct_pct": float(100 * height_ok(s.hn, cs.target_height)[ev].mean()) if n else None,
+            "max_joint_speed_ratio": speed, "max_joint_accel_ratio": accel,
+            "limit_violations": int(recs[-1].faults - recs[0].faults) if recs else None,
+            "keepout_violations": ko, "keepout_min_clearance_m": clearance if math.isfinite(clearance) else None,
+            "first_tracking_s": t_track,
+            "sim_s": float(s.t[-1]) if len(s.t) else 0.0,
+        })
+        plot[robot] = (s.t, err, t_from)
+    return rows, plot
+
+
+def latency_figures(run: StudioRun, since_wall: float = 0.0) -> dict[str, dict[str, float | None]]:
+    out = {}
+    for robot in ROBOTS:
+        cam = run.studio.robot(robot).camera.id
+        first: dict[int, Any] = {}
+        for r in run.robot_command.get(robot, []):
+            m = r.msg
+            if m.source_frame_seq >= 0 and m.source_frame_seq not in first and m.source_frame_wall >= since_wall:
+                first[m.source_frame_seq] = m
+        arrivals = {}
+        for r in run.frame_arrivals.get(cam, []):
+            arrivals.setdefault(r.msg[0], r.wall)
+        lat = [1000 * (m.wall_time - arrivals[k]) for k, m in first.items() if k in arrivals]
+        lat_stamp = [1000 * (m.wall_time - m.source_frame_wall) for m in first.values() if m.source_frame_wall > 0]
+
+        def pct(x, q):
+            return float(np.percentile(x, q)) if x else None
+        out[robot] = {
+            "latency_frame_to_command_p50_ms": pct(lat, 50), "latency_frame_to_command_p99_ms": pct(lat, 99),
+            "latency_stamp_to_command_p50_ms": pct(lat_stamp, 50), "latency_stamp_to_command_p99_ms": pct(lat_stamp, 99),
+            "latency_samples": len(lat),
+        }
+    return out
+
+
+def latency_run(tmp: Path, seconds: float) -> dict[str, dict[str, float | None]]:
+    rd = left_third_rundown(tmp / "latency_rundown.yaml")
+    run = StudioRun(services=LATENCY_SERVICES, lockstep=False, scenario="greenwall_walk",
+                    params={"rundown": {"seed_file": str(rd), "take_first": True},
+                            "sim": {"cameras": ["cam1", "cam2"], "truth": False}},
+                    record_commands=True, record_frames=["cam1", "cam2"], log_path=tmp / "latency.log")
+    with run:
+        run.wait_until(lambda: all(run.track2d.get(c) for c in ("cam1", "cam2")), 120)
+        run.wait_until(lambda: False, 2.0)  # the trackers' first frames (JIT, face detection) are start-up
+        since = time.time()
+        run.wait_until(lambda: False, seconds)  # record (raises if the studio died meanwhile)
+        fig = latency_figures(run, since)
+    if run.leftover():
+        raise HarnessError(f"processes left behind: {run.leftover()}")
+    run.cleanup()
+    return fig
+
+
+def plot_framing(plots: dict[str, dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(plots), 1, figsize=(9, 3.2 * len(plots)), squeeze=False)
+    for ax, (scenario, per) in zip(axes[:, 0], plots.items()):
+        for robot, (t, err, t_from) in per.items():
+            line, = ax.plot(t, err, label=robot)
+            if math.isfinite(t_from):
+                ax.axvline(t_from, color=line.get_color(), ls=":", lw=1)
+        ax.set_title(f"{scenario}: distance of the true reference point to the ROI (left third)")
+        ax.set_xlabel("sim time (s)")
+        ax.set_ylabel("framing error (image widths)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="studio bench closed-loop", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help=f"{QUICK_FRAMES} frames per scenario, "
+                    f"{QUICK_RT_S:.0f} s real-time latency run")
+    ap.add_argument("--frames", type=int, default=None, help=f"frames per scenario (default {DEFAULT_FRAMES})")
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--realtime-s", type=float, default=None, help="seconds of the real-time latency run (0: skip)")
+    ap.add_argument("--out", type=Path, default=common.RESULTS)
+    ap.add_argument("--wall-budget-s", type=float, default=900.0, help="per scenario run")
+    ap.add_argument("--dump", type=Path, default=None, help="also pickle each run's recording here (diagnosis)")
+    args = ap.parse_args(argv)
+    frames = args.frames or (QUICK_FRAMES if args.quick else DEFAULT_FRAMES)
+    rt_s = args.realtime_s if args.realtime_s is not None else (QUICK_RT_S if args.quick else DEFAULT_RT_S)
+    import tempfile
+
+    rows, plots, renderer, runs_info = [], {}, None, {}
+    with tempfile.TemporaryDirectory(prefix="bench-closed-loop-") as tmpd:
+        tmp = Path(tmpd)
+        rd = left_third_rundown(tmp / "rundown.yaml")
+        for scenario in args.scenarios:
+            print(f"closed loop: {scenario}, {frames} frames (lockstep)", file=sys.stderr, flush=True)
+            run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=scenario, frames=frames,
+                            params=loop_params(scenario, rd), robot_states="all", log_path=tmp / f"{scenario}.log")
+            run_studio(run, args.wall_budget_s, scenario)
+            r, plots[scenario] = loop_rows(run, scenario)
+            if args.dump:
+                dump_recording(run, args.dump / f"closed_loop_{scenario}.pkl")
+            rows += r
+            runs_info[scenario] = {"wall_s": round(run.wall_s, 1), "frames": run.frames_seen,
+                                   "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()}}
+            renderer = renderer or _renderer(run)
+            run.cleanup()
+        latency = {}
+        if rt_s > 0:
+            print(f"closed loop: real-time latency run, {rt_s:.0f} s", file=sys.stderr, flush=True)
+            latency = latency_run(tmp, rt_s)
+    for row in rows:
+        row.update(latency.get(row["robot"], {"latency_frame_to_command_p50_ms": None,
+                                              "latency_frame_to_command_p99_ms": None}))
+    plot_framing(plots, args.out / "closed_loop_framing.png")
+    path = common.write("closed_loop", rows, {"quick": args.quick, "frames": frames, "realtime_s": rt_s,
+                                              "scenarios": args.scenarios, "roi": LEFT_THIRD,
+                                              "target_height": TARGET_HEIGHT, "runs": runs_info},
+                        renderer, out_dir=args.out)
+    print(common.table(rows, COLUMNS))
+    print(f"\nwritten {path} and {args.out / 'closed_loop_framing.png'}")
+    return 0
+
+
+def dump_recording(run: StudioRun, path: Path) -> None:
+    """Pickle what the observer recorded (for looking into a misbehaving loop offline)."""
+    import pickle
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = ("truth_presenter", "truth_camera", "track2d", "track3d", "robot_state", "robot_command",
+             "controller_state", "active_scene", "events", "camera_state", "frame_arrivals")
+    with open(path, "wb") as f:
+        pickle.dump({n: getattr(run, n) for n in names} | {"log": run.log_text()}, f)
+
+
+def _renderer(run: StudioRun) -> str | None:
+    for ln in run.service_log("sim"):
+        if "renderer" in ln and "sim: scenario" in ln:
+            return ln.split("renderer", 1)[1].split(",")[0].strip()
+    return None
+
+
+if __name__ == "__main__":
+    sys.exit(main())

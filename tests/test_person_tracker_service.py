@@ -1,0 +1,224 @@
+"""The person-tracker service over real Zenoh sessions, fed with a recorded stream (issue 4 §2, §4)."""
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from middleware import keys
+from middleware.config import ConfigError, ZenohSettings
+from middleware.schemas import Event, Frame, LockstepAck, Track2D, TrackerCommand, decode, encode
+from middleware.service import Service, ServiceConfig
+from services.person_tracker.service import Params, TrackerApp
+from services.person_tracker.sources import make_source, source_types
+from tests.conftest import PYTHON, REPO, wait_for
+from tests.test_person_tracker_recorded import Clip, recorded_clip  # noqa: F401 - session fixture
+
+pytestmark = pytest.mark.integration
+NAME = "tracker_cam1"
+
+
+def frame_of(clip: Clip, k: int, *, seq: int | None = None, image: np.ndarray | None = None,
+             pixel_format: str = "rgb8") -> Frame:
+    img = clip.image(k) if image is None else image
+    row = clip.rows[k]
+    cam = row["cameras"][clip.camera]
+    h, w = img.shape[:2]
+    return Frame(camera=clip.camera, seq=k if seq is None else seq, sim_time=row["sim_time"],
+                 wall_time=1000.0 + k, width=w, height=h, pixel_format=pixel_format, fx=cam["fx"],
+                 fy=cam["fy"], cx=cam["cx"], cy=cam["cy"], renderer="test", pixels=img.tobytes())
+
+
+class Inbox:
+    """Everything a test session receives on the tracker's keys, decoded."""
+
+    def __init__(self, session, consumer: str = NAME) -> None:
+        self.tracks: list[Track2D] = []
+        self.events: list[Event] = []
+        self.acks: list[int] = []
+        self.lock = threading.Lock()
+        self.subs = [
+            session.declare_subscriber(keys.track2d("cam1"), lambda s: self._add(self.tracks, decode(Track2D, s.payload.to_bytes()))),
+            session.declare_subscriber(keys.event(consumer), lambda s: self._add(self.events, decode(Event, s.payload.to_bytes()))),
+            session.declare_subscriber(keys.lockstep_ack(consumer),
+                                       lambda s: self._add(self.acks, decode(LockstepAck, s.payload.to_bytes()).seq)),
+        ]
+
+    def _add(self, where, item) -> None:
+        with self.lock:
+            where.append(item)
+
+    def events_of(self, kind: str) -> list[Event]:
+        with self.lock:
+            return [e for e in self.events if e.kind == kind]
+
+
+@pytest.fixture
+def tracker_app(router, client_factory, studio_cfg):
+    """A TrackerApp in lockstep on its own client session (a Service with no signal handlers)."""
+    apps = []
+
+    def make(**params):
+        cfg = ServiceConfig(name=NAME, kind="person_tracker", studio=studio_cfg,
+                            zenoh=ZenohSettings(mode="client", connect=[router]),
+                            params={"camera": "cam1", "lockstep": True, **params})
+        svc = Service(cfg, session=client_factory(), install_signals=False)
+        app = TrackerApp(svc, Params(**cfg.params))
+        app.start()
+        apps.append((svc, app))
+        return svc, app
+
+    yield make
+    for svc, app in apps:
+        app.close()
+        svc.close()
+
+
+def step(pub_session, inbox: Inbox, frame: Frame, timeout: float = 10.0) -> None:
+    """Publish one frame and wait, as the lockstep clock does, for its acknowledgement."""
+    n = len(inbox.acks)
+    pub_session.put(keys.frame("cam1"), encode(frame))
+    assert wait_for(lambda: len(inbox.acks) > n, timeout), f"no ack for frame {frame.seq}"
+
+
+def test_service_tracks_a_recorded_stream_in_lockstep(tracker_app, client_factory, recorded_clip):
+    clip = recorded_clip
+    test = client_factory()
+    inbox = Inbox(test)
+    alive = []
+    live_sub = test.liveliness().declare_subscriber(keys.lockstep_consumer(NAME), lambda s: alive.append(s.kind),
+                                                    history=True)
+    svc, app = tracker_app()
+    assert wait_for(lambda: alive, 5.0), "no lockstep liveliness token"
+    time.sleep(0.3)  # let the subscriptions reach the router
+    x, y, h, th = clip.truth(0)
+    test.put(keys.tracker_command("cam1"), encode(TrackerCommand(camera="cam1", action="init", x=x, y=y, h=h, theta=th)))
+    time.sleep(0.2)
+    n = min(len(clip), 10)
+    for k in range(n):
+        step(test, inbox, frame_of(clip, k))
+    assert wait_for(lambda: len(inbox.tracks) >= n, 5.0)
+    tracks = {t.frame_seq: t for t in inbox.tracks}
+    assert sorted(tracks) == list(range(n))  # one track per frame, with that frame's seq
+    assert inbox.acks == list(range(n))      # each frame acknowledged once, in order
+    for k in range(1, n):
+        t = tracks[k]
+        assert t.sim_time == clip.rows[k]["sim_time"] and t.wall_time == 1000.0 + k
+        assert t.status == "tracking" and t.camera == "cam1"
+        truth = clip.truth(k)
+        assert np.hypot(t.x - truth[0], t.y - truth[1]) < 0.05 * truth[2]
+        assert abs(t.h / truth[2] - 1) < 0.05
+        assert 0.5 < t.likelihood < 1.0 and len(t.covariance) == 16 and t.iterations > 0
+    assert inbox.events_of("reinit"), "the init command produced no event"
+    live_sub.undeclare()
+
+
+def test_bad_frames_produce_events_and_the_service_keeps_tracking(tracker_app, client_factory, recorded_clip):
+    clip = recorded_clip
+    test = client_factory()
+    inbox = Inbox(test)
+    svc, app = tracker_app(init_pose=[float(v) for v in clip.truth(0)])
+    time.sleep(0.5)
+    step(test, inbox, frame_of(clip, 0))
+    small = cv2.resize(clip.image(1), (320, 240))
+    step(test, inbox, frame_of(clip, 1, image=small))
+    gray = cv2.cvtColor(clip.image(2), cv2.COLOR_RGB2GRAY)
+    step(test, inbox, frame_of(clip, 2, image=gray, pixel_format="gray8"))
+    test.put(keys.frame("cam1"), b"not a frame")  # undecodable: counted and dropped by the Service
+    step(test, inbox, frame_of(clip, 3))
+    assert wait_for(lambda: len(inbox.events_of("bad_frame")) >= 2, 3.0)
+    reasons = [e.reason for e in inbox.events_of("bad_frame")]
+    assert any("320x240" in r and "640x480" in r for r in reasons), reasons
+    assert any("gray8" in r for r in reasons), reasons
+    assert wait_for(lambda: {t.frame_seq for t in inbox.tracks} >= {0, 3}, 3.0)
+    assert {t.frame_seq for t in inbox.tracks} == {0, 3}  # no track for the rejected frames
+    assert svc.counters["bad_frames"] == 2 and svc.counters["bad_messages"] == 1
+    assert [t for t in inbox.tracks if t.frame_seq == 3][0].status == "tracking"
+
+
+def test_commands_stop_start_redetect_and_refuse_a_bad_init(tracker_app, client_factory, recorded_clip):
+    clip = recorded_clip
+    test = client_factory()
+    inbox = Inbox(test)
+    svc, app = tracker_app(auto_redetect=False)
+    time.sleep(0.5)
+
+    def cmd(**kw):
+        test.put(keys.tracker_command("cam1"), encode(TrackerCommand(camera="cam1", **kw)))
+        time.sleep(0.2)
+
+    step(test, inbox, frame_of(clip, 0))
+    assert inbox.tracks[-1].status == "initializing"
+    cmd(action="redetect")  # the presenter faces cam1 at the start of greenwall_walk
+    step(test, inbox, frame_of(clip, 1))
+    assert wait_for(lambda: inbox.events_of("reinit"), 3.0)
+    assert "face" in inbox.events_of("reinit")[-1].reason
+    t = inbox.tracks[-1]
+    truth = clip.truth(1)
+    assert t.status == "tracking"
+    assert np.hypot(t.x - truth[0], t.y - truth[1]) < 0.1 * truth[2] and abs(t.h / truth[2] - 1) < 0.1
+    cmd(action="stop")
+    step(test, inbox, frame_of(clip, 2))
+    assert inbox.tracks[-1].status == "stopped"
+    cmd(action="start")
+    step(test, inbox, frame_of(clip, 3))
+    assert inbox.tracks[-1].status == "tracking"
+    cmd(action="init", x=100.0, y=100.0)  # no h
+    step(test, inbox, frame_of(clip, 4))
+    assert wait_for(lambda: inbox.events_of("bad_command"), 3.0)
+    assert "h" in inbox.events_of("bad_command")[-1].reason
+    test.put(keys.tracker_command("cam1"), encode(TrackerCommand(camera="cam2", action="stop")))
+    time.sleep(0.2)
+    step(test, inbox, frame_of(clip, 5))
+    assert inbox.tracks[-1].status == "tracking"  # another camera's command is not ours
+    assert svc.counters["commands_wrong_camera"] == 1
+
+
+def test_frame_sources_are_registered_by_type_and_checked(tracker_app):
+    assert {"zenoh", "opencv"} <= set(source_types())
+    with pytest.raises(ConfigError, match=r"source\.type.*unknown frame source 'firewire'"):
+        make_source({"type": "firewire"}, "cam1")
+    with pytest.raises(ConfigError, match=r"uri"):
+        make_source({"type": "opencv"}, "cam1")
+    with pytest.raises(ConfigError, match="cannot open"):
+        make_source({"type": "opencv", "uri": "/nonexistent/clip.mp4"}, "cam1").start(lambda f: None)
+
+
+def test_opencv_source_plays_a_recorded_image_sequence(recorded_clip):
+    """cv2.VideoCapture reads the recording's PNG sequence as a stream of bgr8 frames."""
+    clip = recorded_clip
+    src = make_source({"type": "opencv", "uri": str(clip.folder / clip.camera / "%06d.png"),
+                       "realtime": False, "hfov_deg": 26.0, "max_frames": 5}, "cam1")
+    got: list[Frame] = []
+    src.start(got.append)
+    assert wait_for(lambda: src.finished, 10.0)
+    src.stop()
+    assert [f.seq for f in got] == list(range(5))
+    assert got[0].pixel_format == "bgr8" and (got[0].width, got[0].height) == (640, 480)
+    np.testing.assert_array_equal(got[2].image()[:, :, ::-1], clip.image(2))
+    assert got[0].fx == pytest.approx((640 / 2) / np.tan(np.radians(13.0)))
+
+
+@pytest.mark.system
+def test_service_process_on_an_opencv_source_publishes_tracks_and_stops_on_sigint(
+        router, client_factory, processes, recorded_clip, tmp_path):
+    """The real process (python -m services.person_tracker) tracking a recorded clip via OpenCV."""
+    clip = recorded_clip
+    test = client_factory()
+    inbox = Inbox(test)
+    x, y, h, th = (float(v) for v in clip.truth(0))
+    uri = str(clip.folder / clip.camera / "%06d.png")
+    proc = processes.start([
+        PYTHON, "-m", "services.person_tracker", "--name", NAME, "--config", str(REPO / "deploy" / "studio.yaml"),
+        "--connect", router, "--param", f"source={{type: opencv, uri: '{uri}', fps: 25, loop: true}}",
+        "--param", f"init_pose=[{x}, {y}, {h}, {th}]", "--param", "lockstep=false"])
+    assert wait_for(lambda: len(inbox.tracks) >= 8, 30.0), proc.stdout.read1().decode() if proc.poll() else "no tracks"
+    seqs = [t.frame_seq for t in inbox.tracks]
+    assert seqs == sorted(seqs)
+    assert all(t.status == "tracking" for t in inbox.tracks[:5])
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(15) == 0

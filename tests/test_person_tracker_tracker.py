@@ -1,0 +1,147 @@
+"""The pure per-frame tracker (Kalman + CCD + likelihood) and face re-detection, on synthetic frames."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from skimage import data as skdata
+
+from services.person_tracker.ccd import CCDModel, ccd_fit
+from services.person_tracker.face import FaceBoxMapping, FaceDetector, face_to_pose, pose_to_face_box
+from services.person_tracker.kalman import PoseFilterSettings
+from services.person_tracker.omega import OmegaShape, render_mask
+from services.person_tracker.tracker import PersonTracker, TrackerSettings
+from tests.test_person_tracker_ccd import SIZE, synthetic_frame
+
+
+def walk(k: int) -> np.ndarray:
+    """A presenter walking right, bobbing, growing slightly and tilting."""
+    return np.array([200.0 + 3.5 * k, 300.0 + 12.0 * np.sin(k / 9), 95.0 + 0.25 * k, 0.08 * np.sin(k / 15)])
+
+
+@pytest.mark.parametrize("motion", ["brownian", "constant_velocity"])
+def test_tracker_follows_a_walking_presenter(motion):
+    trk = PersonTracker(TrackerSettings(filter=PoseFilterSettings(motion_model=motion)))
+    trk.init(walk(0), 0.0)
+    errs, liks = [], []
+    for k in range(1, 60):
+        truth = walk(k)
+        est = trk.step(synthetic_frame(truth, clutter=True, seed=k % 4), k / 25)
+        assert est.status == "tracking" and est.accepted
+        errs.append((np.hypot(*(est.pose[:2] - truth[:2])), abs(est.pose[2] / truth[2] - 1)))
+        liks.append(est.likelihood)
+    errs = np.array(errs)
+    assert errs[:, 0].mean() < 1.0 and errs[:, 0].max() < 3.0
+    assert errs[:, 1].mean() < 0.01
+    assert min(liks) > 0.6
+    if motion == "constant_velocity":
+        assert trk.filter.velocity[0] == pytest.approx(3.5 * 25, rel=0.15)  # px/s
+
+
+def test_status_initializing_stopped_and_lost_when_leaving_the_image():
+    trk = PersonTracker()
+    img = synthetic_frame(walk(0))
+    assert trk.step(img, 0.0).status == "initializing"
+    trk.init(walk(0), 0.0)
+    trk.stop()
+    est = trk.step(img, 0.04)
+    assert est.status == "stopped" and est.iterations == 0
+    trk.start()
+    assert trk.step(img, 0.08).status == "tracking"
+    # the presenter walks out of the right edge of the frame and stays away
+    statuses = []
+    for k in range(1, 60):
+        truth = np.array([320.0 + 14.0 * k, 300.0, 95.0, 0.0])
+        statuses.append(trk.step(synthetic_frame(truth, seed=k), 0.08 + k / 25).status)
+    assert statuses[0] == "tracking" and statuses[-1] == "lost"
+    assert "lost" not in statuses[:10]
+    trk.init(walk(0), 2.5)
+    assert trk.step(synthetic_frame(walk(0)), 2.54).status == "tracking"
+
+
+def test_likelihood_drops_when_the_presenter_is_hidden_and_the_tracker_coasts():
+    """A prop hides the presenter for 10 frames: low likelihood, no fit taken, no scale drift;
+    the presenter is tracked again when it reappears."""
+    truth = np.array([320.0, 300.0, 100.0, 0.0])
+    trk = PersonTracker()
+    trk.init(truth, 0.0)
+    t = 0.0
+    for k in range(5):
+        t += 0.04
+        visible = trk.step(synthetic_frame(truth, seed=k), t)
+    hidden = []
+    for k in range(10):
+        t += 0.04
+        img = synthetic_frame(truth, seed=10 + k)
+        img[150:480, 200:440] = (128, 128, 128)  # the prop in front
+        hidden.append(trk.step(img, t))
+    assert all(h.likelihood < 0.5 * visible.likelihood for h in hidden)
+    assert sum(not h.accepted for h in hidden) >= 8
+    assert abs(hidden[-1].pose[2] / truth[2] - 1) < 0.05
+    for k in range(3):
+        t += 0.04
+        back = trk.step(synthetic_frame(truth, seed=30 + k), t)
+    assert back.accepted and back.likelihood > 0.8 * visible.likelihood
+    assert np.hypot(*(back.pose[:2] - truth[:2])) < 2.0
+
+
+def test_turn_parameter_fits_a_presenter_turned_from_the_camera():
+    """A turned presenter shows narrower shoulders and a wider head: with the turn fitted the
+    pose stays unbiased, with the fixed frontal omega the scale is off."""
+    truth = np.array([320.0, 280.0, 110.0, 0.0])
+    rng = np.random.default_rng(0)
+    img = np.empty(SIZE + (3,))
+    img[:] = (60, 170, 70)
+    m = render_mask(None, truth, SIZE, turn=0.6)[..., None]
+    img = np.clip(img * (1 - m) + np.array([40.0, 70, 160]) * m + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+    model = CCDModel(OmegaShape.build())
+    cov0 = np.diag([100.0, 100.0, 150.0, 0.01])
+    fitted = ccd_fit(model, img, truth + [5.0, -5.0, 8.0, 0.0], cov0, turn=0.2, turn_sigma=0.3)
+    frontal = ccd_fit(model, img, truth + [5.0, -5.0, 8.0, 0.0], cov0)
+    assert fitted.turn == pytest.approx(0.6, abs=0.1)
+    assert np.hypot(*(fitted.pose[:2] - truth[:2])) < 1.0 and abs(fitted.pose[2] / truth[2] - 1) < 0.01
+    assert abs(frontal.pose[2] / truth[2] - 1) > 0.02
+
+
+def test_init_from_faces_picks_the_candidate_nearest_the_hint():
+    trk = PersonTracker()
+    assert not trk.init_from_faces([], 0.0)
+    a, b = np.array([100.0, 200.0, 80.0, 0.0]), np.array([500.0, 210.0, 90.0, 0.0])
+    assert trk.init_from_faces([a, b], 0.0, hint=np.array([480.0, 200.0, 90.0, 0.0]))
+    np.testing.assert_allclose(trk.pose, b)
+    assert trk.status == "tracking"
+
+
+def test_bad_tracker_settings_are_refused():
+    with pytest.raises(ValueError, match="contour_points"):
+        TrackerSettings(contour_points=9)
+    with pytest.raises(ValueError, match="appearance"):
+        TrackerSettings(appearance_rate=2.0)
+
+
+# ------------------------------------------------------------------ face re-detection
+def test_face_box_maps_to_a_pose_and_back():
+    m = FaceBoxMapping()
+    box = (300.0, 100.0, 50.0, 50.0)
+    pose = face_to_pose(box, m)
+    assert pose[2] == pytest.approx(m.h_per_face_width * 50.0)
+    assert pose[1] == pytest.approx(125.0 + m.neck_below * pose[2])
+    np.testing.assert_allclose(pose_to_face_box(pose, m), box)
+    with pytest.raises(ValueError, match="positive size"):
+        face_to_pose((0, 0, 0, 10))
+
+
+def test_viola_jones_finds_a_frontal_face_and_maps_it_near_the_presenter():
+    """The astronaut photograph (scikit-image, public domain) pasted as the face of an omega."""
+    face = cv2.resize(skdata.astronaut()[30:200, 150:300], (60, 68))
+    mapping = FaceBoxMapping()
+    truth = np.array([320.0, 330.0, mapping.h_per_face_width * 46.0, 0.0])
+    img = synthetic_frame(truth, seed=2)
+    fx, fy, fw, _ = pose_to_face_box(truth, mapping)
+    cx, cy = int(fx + fw / 2), int(fy + fw / 2)
+    img[cy - 34:cy + 34, cx - 30:cx + 30] = face
+    poses = FaceDetector(mapping=mapping).poses(img, hint=truth)
+    assert poses, "no face found"
+    assert np.hypot(*(poses[0][:2] - truth[:2])) < 0.25 * truth[2]
+    assert abs(poses[0][2] / truth[2] - 1) < 0.3
+    assert FaceDetector().detect(synthetic_frame(truth, seed=2)) == []  # no face, no detection
