@@ -31,7 +31,8 @@ def _get(url):
 
 
 def test_api_process_end_to_end(router, processes, tmp_path):
-    _start(processes, "services.rundown.service", "rundown", router, tmp_path)
+    # no scene on air until the operator takes one (the default studio takes the first at start)
+    _start(processes, "services.rundown.service", "rundown", router, tmp_path, "--param", "take_first=false")
     port = free_port()
     base = f"http://127.0.0.1:{port}"
     api = _start(processes, "gui_api.service", "api", router, tmp_path, "--param", f"port={port}")

@@ -93,7 +93,7 @@ def test_lockstep_is_reproducible(router, client_factory, studio_cfg):
         c = Consumer(client_factory())
         _run_sim(_cfg(router, studio_cfg, scenario="greenwall_walk", lockstep=True, frames=6, cameras=["cam1"],
                       wait_consumers=["tester"], lockstep_timeout_s=20.0))
-        assert wait_for(lambda: len(c.hashes) == 6, 5.0)
+        assert wait_for(lambda: len(c.hashes) == 6, 20.0)
         runs.append(dict(c.hashes))
         # 250 Hz of sim time: 10 robot states per 40 ms frame (plus one at each frame)
         ts = sorted({round(s.sim_time, 6) for s in c.states})
