@@ -42,7 +42,7 @@ def _enc_hook(obj: object) -> object:
     """numpy scalars and arrays go out as plain JSON numbers and lists."""
     if hasattr(obj, "tolist"):
         return obj.tolist()
-    raise NotImplementedError(f"cannot encode {type(obj).__name__}")
+    raise TypeError(f"cannot encode a {type(obj).__name__} in a message")
 
 
 _encoder = msgspec.json.Encoder(enc_hook=_enc_hook)
