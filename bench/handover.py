@@ -55,8 +55,8 @@ LOST, VISIBLE = 0.3, 0.8
 LOCK_FRAMES = 5
 RANDOM_SPREAD_DEG = (50.0, 20.0, 20.0, 45.0, 30.0, 45.0)
 # (scenario, default frames, quick frames): spans that hold the scenario's loss and return events
-SCENARIOS = (("partial_occlusion", 275, 150), ("leave_and_return", 475, 175),
-             ("distractor_crossing", 475, 175), ("startup_random", 175, 125))
+SCENARIOS = (("partial_occlusion", 275, 100), ("leave_and_return", 475, 150),
+             ("distractor_crossing", 475, 125), ("startup_random", 175, 100))
 COLUMNS = ["scenario", "camera", "frames", "loss_delay_frames", "false_loss_per_1000", "reacquire_s",
            "wrong_target_locks", "startup_s"]
 

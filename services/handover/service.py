@@ -44,6 +44,9 @@ class HandoverParams(BaseModel):
     period_s: float = Field(0.04, gt=0, le=1)
     overhead_loss: dict = {}  # LossParams overrides for the overhead track
     camera_loss: dict = {}  # LossParams overrides for the camera tracks (issue 7 §1: every tracker)
+    # no init while the robot sweeps (e.g. a look_at): the projection is stale within a frame and
+    # the tracker could not follow an image moving that fast; retried after retry_s
+    max_init_joint_speed: float = Field(0.35, gt=0)  # rad/s, any joint
 
 
 def pose7_matrix(p: list[float]) -> np.ndarray:
@@ -76,6 +79,7 @@ class CameraHandover:
     last_track: schemas.Track2D | None = None
     loss: LossTest = field(default_factory=LossTest)  # the likelihood test on this camera's track
     held: bool = False  # we stopped its tracker after a likelihood loss (the controller holds)
+    grace: int = 0  # frames after a (re-)initialization the loss test waits: the fit converges first
 
 
 class Handover:
@@ -122,9 +126,13 @@ class Handover:
             if cam.state != "tracking":
                 cam.held = False
                 cam.loss.reinit()  # (re-)initialized onto the presenter: P_ref kept, learnt if new
+                cam.grace = cam.loss.params.init_frames
                 latency = (now - cam.lost_at) * 1000 if cam.lost_at else None
                 self._set(cam, "tracking", "reacquired", f"{cam.camera} tracking again", latency)
                 cam.lost_at = None
+            if cam.grace > 0:
+                cam.grace -= 1
+                return
             d = cam.loss.update(t.likelihood)
             if d.lost:
                 # P(z | s̄) < P_min: the tracker follows something else (an occluder, the background).
@@ -180,6 +188,9 @@ class Handover:
             self.svc.counters["no_robot_state"] += 1
             return
         state = rs[0]
+        if max((abs(v) for v in state.qd), default=0.0) > self.p.max_init_joint_speed:
+            self.svc.counters["init_deferred_moving"] += 1
+            return
         pose = project_presenter(pose7_matrix(state.camera_pose), state.zoom_hfov_deg, cam.width, cam.height,
                                  (ov.x, ov.y, ov.z), self.height_m, margin_px=self.p.margin_px)
         if pose.in_view and pose.h > 4:
