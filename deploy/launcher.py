@@ -51,10 +51,23 @@ def module_for(kind: str) -> str:
 
 
 def module_exists(module: str) -> bool:
+    """Whether ``module`` can be imported, found on disk without importing it.
+
+    ``importlib.util.find_spec("a.b.c")`` would import the packages ``a`` and ``a.b`` — for the
+    person tracker that loads numba and filterpy, 2 s before the launcher starts anything.
+    """
+    from importlib.machinery import PathFinder
+
+    top, *rest = module.split(".")
     try:
-        return importlib.util.find_spec(module) is not None
-    except ModuleNotFoundError:
+        spec = importlib.util.find_spec(top)  # a top-level name is found without importing it
+    except (ModuleNotFoundError, ValueError):
         return False
+    for part in rest:
+        if spec is None or spec.submodule_search_locations is None:
+            return False
+        spec = PathFinder.find_spec(part, list(spec.submodule_search_locations))
+    return spec is not None
 
 
 @dataclass
@@ -143,7 +156,7 @@ class Launcher:
             if not module_exists(mod):
                 log.warning("service %s: module %s is not built yet, not started", s.name, mod)
                 continue
-            argv = [sys.executable, "-m", mod, "--name", s.name]
+            argv = [sys.executable, "-m", "middleware.boot", s.kind, mod, "--name", s.name]  # on the bus first
             for ep in self.endpoints:
                 argv += ["--connect", ep]
             self.children.append(Child(s.name, s.kind, argv))

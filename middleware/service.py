@@ -19,6 +19,7 @@ import socket
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any, Callable, Generic, TypeVar
 
 import msgspec
@@ -104,15 +105,17 @@ class Service:
         self.counters: collections.Counter[str] = collections.Counter()
         self.gauges: dict[str, float] = {}
         self.state = "running"
+        early = _take_early(cfg.name) if session is None else None
         self._own_session = session is None
-        self.session = session or open_session(cfg.zenoh)
+        self.session = session or (early.session if early else open_session(cfg.zenoh))
         self._declared: list[Any] = []
         self._bad_logged: dict[str, float] = {}
         self._lock = threading.Lock()
         self._started = time.time()
         self._status_pub = self.session.declare_publisher(keys.status(self.name))
         self._event_pub = self.session.declare_publisher(keys.event(self.name))
-        self._token = self.session.liveliness().declare_token(keys.alive(self.name))
+        self._token = early.token if early and early.token is not None else \
+            self.session.liveliness().declare_token(keys.alive(self.name))
         self._heartbeat_s = heartbeat_s
         self._hb = threading.Thread(target=self._heartbeat_loop, name=f"{self.name}-heartbeat", daemon=True)
         self._hb.start()
@@ -328,14 +331,68 @@ def build_service_config(kind: str, name: str, studio: StudioConfig, zenoh_setti
     return ServiceConfig(name=name, kind=kind, studio=studio, zenoh=zenoh_settings, params=entry_params)
 
 
-def run_main(kind: str, main: Callable[[ServiceConfig], None], argv: list[str] | None = None) -> None:
-    """Command-line entry of a service process: ``python -m services.X --name N [--config F] [--connect E]``."""
+@dataclass
+class _Early:
+    """A session (and liveliness token) opened before the service's own imports, for its Service."""
+
+    name: str
+    zenoh: ZenohSettings
+    session: zenoh.Session
+    token: Any = None
+
+
+_early: _Early | None = None
+
+
+def _take_early(name: str) -> _Early | None:
+    global _early
+    e, _early = _early, None
+    if e is not None and e.name != name:  # not ours (a test building several services): close it
+        e.session.close()
+        return None
+    return e
+
+
+def _parser(kind: str) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=f"studio-{kind}")
     ap.add_argument("--name", default=kind, help="service name (its entry in the studio config)")
     ap.add_argument("--config", help="studio YAML; default: fetch from the launcher over Zenoh")
     ap.add_argument("--connect", action="append", help="Zenoh endpoint to connect to (repeatable)")
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                     help="override a service param (YAML value)")
+    return ap
+
+
+def _zenoh_settings(args: argparse.Namespace) -> tuple[ZenohSettings, StudioConfig | None]:
+    studio = load_studio(args.config) if args.config else None
+    zs = studio.zenoh if studio else ZenohSettings()
+    if args.connect:
+        zs = zs.model_copy(update={"connect": args.connect})
+    return zs, studio
+
+
+def early_start(kind: str, argv: list[str]) -> None:
+    """Join the bus and declare this service's liveliness token now, before its slow imports.
+
+    Called by :mod:`middleware.boot`; :func:`run_main` and :class:`Service` then reuse the
+    session and the token, so the process is listed by ``studio devices`` while numpy, OpenCV,
+    filterpy and numba still load (issue 2: all services listed within 5 s of ``studio up``).
+    Errors are left to :func:`run_main`, which reports them with the key path.
+    """
+    global _early
+    args, _ = _parser(kind).parse_known_args(argv)
+    try:
+        zs, _studio = _zenoh_settings(args)
+        session = open_session(zs)
+    except Exception:  # a bad config or endpoint: run_main says what is wrong
+        return
+    _early = _Early(args.name, zs, session, session.liveliness().declare_token(keys.alive(args.name)))
+
+
+def run_main(kind: str, main: Callable[[ServiceConfig], None], argv: list[str] | None = None) -> None:
+    """Command-line entry of a service process: ``python -m services.X --name N [--config F] [--connect E]``."""
+    global _early
+    ap = _parser(kind)
     args = ap.parse_args(argv)
     setup_logging(args.name)
     import yaml
@@ -347,20 +404,12 @@ def run_main(kind: str, main: Callable[[ServiceConfig], None], argv: list[str] |
             ap.error(f"--param {kv!r}: expected KEY=VALUE")
         params[k] = yaml.safe_load(v)
     try:
-        if args.config:
-            studio = load_studio(args.config)
-            zs = studio.zenoh
-        else:
-            zs = ZenohSettings()
-            studio = None
-        if args.connect:
-            zs = zs.model_copy(update={"connect": args.connect})
+        zs, studio = _zenoh_settings(args)
         if studio is None:
-            s = open_session(zs)
-            try:
-                studio = fetch_studio(s)
-            finally:
-                s.close()
+            # one session for the config query and the service (opened early by middleware.boot, or now)
+            if _early is None or _early.name != args.name:
+                _early = _Early(args.name, zs, open_session(zs))
+            studio = fetch_studio(_early.session)
         cfg = build_service_config(kind, args.name, studio, zs, params)
         main(cfg)
     except ConfigError as exc:

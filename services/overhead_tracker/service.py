@@ -90,6 +90,8 @@ class OverheadService:
             tp = tracker_params(params, rig.box_m, fps)
         except ValueError as exc:
             raise ConfigError(f"services[{svc.name}].params: {exc}") from None
+        import filterpy.monte_carlo  # noqa: F401 — the slow import now, after liveliness, not on frame 1
+
         np.random.seed(params.seed)  # filterpy's resampling offset: repeatable runs
         self.tracker = OverheadTracker(self.cams, tp, np.random.default_rng(params.seed))
         self.running = params.autostart

@@ -14,6 +14,16 @@ filterpy's ``KalmanFilter``; this module only builds F, Q and R.
 Departures from the paper: the noise of x, y and h is given in units of the current h (per √s
 for the process, absolute for the measurement), so the same settings hold for a presenter at
 2 m and at 8 m, or at any zoom — the paper gives no numbers. θ residuals are wrapped to (−π, π].
+
+Known camera motion (an addition; the paper's prediction assumes a still camera). A robot
+camera zooms and turns; both are *known inputs* — every frame carries its intrinsics K (fx, fy,
+cx, cy) and the robot reports its camera_optical pose. Between two frames the camera centre
+barely moves (the lens turns about the head axes), so image points move by the rotation-only
+homography H = K₁ Rᵀ₁ R₀ K₀⁻¹ (R: world-from-camera rotations; :func:`camera_homography`; a
+pure zoom is H = K₁ K₀⁻¹). :meth:`PoseFilter.transfer` maps the state through H before the
+prediction of eq. 1 (neck point → H·neck; h and θ from the mapped head-top and shoulder
+directions, :func:`transfer_pose`) and the covariance with its Jacobian, so the filter's
+process noise need not cover a zoom or a pan.
 """
 from __future__ import annotations
 
@@ -21,9 +31,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
-__all__ = ["MotionModel", "PoseFilterSettings", "PoseFilter"]
+__all__ = ["MotionModel", "PoseFilterSettings", "PoseFilter", "CameraView", "camera_homography",
+           "transfer_pose", "quat_matrix"]
 
 MotionModel = Literal["brownian", "constant_velocity"]
 
@@ -59,12 +69,103 @@ def _wrap(a: float) -> float:
     return float((a + np.pi) % (2.0 * np.pi) - np.pi)
 
 
+def quat_matrix(q) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (qx, qy, qz, qw) — the order of a pose7's tail."""
+    x, y, z, w = (float(v) for v in q)
+    n = np.sqrt(x * x + y * y + z * z + w * w)
+    if not np.isfinite(n) or n < 1e-9:
+        raise ValueError(f"quaternion must be finite and non-zero, got {list(q)}")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """What is known about the camera of one frame: pinhole intrinsics (px) and, when the robot
+    reports it, the world-from-camera rotation of camera_optical (OpenCV axes), 3×3."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    rotation: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if not (self.fx > 0 and self.fy > 0 and np.isfinite(self.cx) and np.isfinite(self.cy)):
+            raise ValueError(f"camera intrinsics need fx, fy > 0 and finite cx, cy, got "
+                             f"fx={self.fx} fy={self.fy} cx={self.cx} cy={self.cy}")
+        if self.rotation is not None:
+            r = np.asarray(self.rotation, float)
+            if r.shape != (3, 3) or not np.allclose(r @ r.T, np.eye(3), atol=1e-6):
+                raise ValueError(f"camera rotation must be a 3×3 rotation matrix, got {r.tolist()}")
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+def camera_homography(prev: CameraView, cur: CameraView) -> np.ndarray:
+    """Image-to-image homography of a camera that zoomed and turned about its centre:
+    H = K₁ R₁ᵀ R₀ K₀⁻¹ (rotation-only; without both rotations, the zoom alone, H = K₁ K₀⁻¹)."""
+    if prev.rotation is not None and cur.rotation is not None:
+        rel = np.asarray(cur.rotation, float).T @ np.asarray(prev.rotation, float)
+    else:
+        rel = np.eye(3)
+    return cur.K @ rel @ np.linalg.inv(prev.K)
+
+
+def _apply_h(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    q = pts @ H[:, :2].T + H[:, 2]
+    return q[:, :2] / q[:, 2:3]
+
+
+def _transfer(pose: np.ndarray, H: np.ndarray) -> np.ndarray:
+    x, y, h, th = pose
+    up = np.array([np.sin(th), -np.cos(th)])      # R(θ)·(0, −1): neck point → head top
+    side = np.array([np.cos(th), np.sin(th)])     # the shoulder line's direction
+    eps = 1e-3 * max(h, 1.0)
+    p = np.array([[x, y], [x + h * up[0], y + h * up[1]], [x + eps * side[0], y + eps * side[1]]])
+    q = _apply_h(H, p)
+    d_side = q[2] - q[0]
+    return np.array([q[0, 0], q[0, 1], float(np.hypot(*(q[1] - q[0]))), float(np.arctan2(d_side[1], d_side[0]))])
+
+
+def transfer_pose(pose: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pose s = (x, y, h, θ) seen through the homography ``H`` and its Jacobian ∂s'/∂s (4×4).
+
+    The neck point maps as a point; h is the distance of the mapped head top (h above the neck
+    point, perpendicular to the shoulder line) from it; θ the angle of the mapped shoulder line.
+    The Jacobian is taken by central differences (8 evaluations of three mapped points).
+    """
+    pose = np.asarray(pose, float)
+    H = np.asarray(H, float)
+    if pose.shape != (4,) or H.shape != (3, 3) or not (np.all(np.isfinite(pose)) and np.all(np.isfinite(H))):
+        raise ValueError(f"need a finite pose (4,) and homography (3, 3), got {pose.shape} and {H.shape}")
+    out = _transfer(pose, H)
+    J = np.empty((4, 4))
+    steps = np.array([1e-3, 1e-3, 1e-3, 1e-5]) * np.array([1.0, 1.0, max(pose[2], 1.0), 1.0])
+    for j in range(4):
+        d = np.zeros(4)
+        d[j] = steps[j]
+        a, b = _transfer(pose + d, H), _transfer(pose - d, H)
+        diff = a - b
+        diff[3] = _wrap(diff[3])
+        J[:, j] = diff / (2 * steps[j])
+    return out, J
+
+
 class PoseFilter:
     """Prediction and correction of s = (x, y, h, θ) with filterpy; time is an argument."""
 
     def __init__(self, settings: PoseFilterSettings | None = None) -> None:
         self.settings = st = settings or PoseFilterSettings()
         self.dim = 4 if st.motion_model == "brownian" else 8
+        # imported here, not at module level: filterpy pulls in scipy.stats (~1 s), which would
+        # delay the service's liveliness token at start-up (issue 2: devices listed within 5 s)
+        from filterpy.kalman import KalmanFilter
+
         self.kf = KalmanFilter(dim_x=self.dim, dim_z=4)
         self.kf.H = np.zeros((4, self.dim))
         self.kf.H[:, :4] = np.eye(4)
@@ -120,6 +221,23 @@ class PoseFilter:
         F[:4, 4:] = dt * np.eye(4)
         block = np.array([[dt ** 3 / 3.0, dt ** 2 / 2.0], [dt ** 2 / 2.0, dt]])
         return F, np.kron(block, np.diag(q2))
+
+    def transfer(self, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Map the state through the known image motion ``H`` (a zoom and/or camera turn between
+        the last frame and this one, :func:`camera_homography`): s ← H(s), ṡ ← J ṡ, P ← T P Tᵀ."""
+        if self.time is None:
+            raise RuntimeError("PoseFilter.transfer before initialize")
+        pose, J = transfer_pose(self.kf.x[:4], H)
+        if not (np.all(np.isfinite(pose)) and pose[2] > 0):
+            raise ValueError(f"the camera motion maps the pose {self.kf.x[:4]} to {pose}")
+        T = np.eye(self.dim)
+        T[:4, :4] = J
+        if self.dim == 8:
+            T[4:, 4:] = J
+            self.kf.x[4:] = J @ self.kf.x[4:]
+        self.kf.x[:4] = pose
+        self.kf.P = T @ self.kf.P @ T.T
+        return self.pose, self.covariance
 
     def predict(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Prior s_t⁻ and its covariance at time ``t`` (eq. 1, or the constant-velocity model)."""
