@@ -186,8 +186,11 @@ class Launcher:
                 self._spawn(c)
 
     def _spawn(self, c: Child) -> None:
+        # STUDIO_RESTARTS tells a service whether `studio up` started it or the launcher restarted
+        # it after a fault (the run-down resumes its on-air scene then, whatever its at_start says)
         c.proc = subprocess.Popen(c.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL, start_new_session=True, env=self.env,
+                                  stdin=subprocess.DEVNULL, start_new_session=True,
+                                  env=dict(self.env, STUDIO_RESTARTS=str(c.restarts)),
                                   preexec_fn=_die_with_parent)
         c.started = time.monotonic()
         t = threading.Thread(target=_pump, args=(c.proc.stdout, c.name, self.width), daemon=True)

@@ -59,5 +59,5 @@ services:
   - {name: handover, kind: handover}
   - {name: controller_rx160l, kind: robot_controller, params: {robot: rx160l}}
   - {name: controller_rx90, kind: robot_controller, params: {robot: rx90}}
-  - {name: rundown, kind: rundown, params: {take_first: true}}
+  - {name: rundown, kind: rundown, params: {take_first: true, at_start: top}}  # the demo: every `studio up` plays the show from the top
   - {name: api, kind: api}

@@ -267,3 +267,23 @@ def request_or_none(session, **kw):
     replies = [r for r in session.get(keys.RUNDOWN_COMMAND, payload=schemas.encode(schemas.RundownRequest(**kw)),
                                       timeout=1.0) if r.ok is not None]
     return schemas.decode(schemas.RundownReply, replies[0].ok.payload.to_bytes()) if replies else None
+
+
+@pytest.mark.parametrize("restarts, expect_scene", [("0", "centre"), ("1", "right_third")])
+def test_at_start_top_plays_from_the_top_unless_the_launcher_restarted_it(
+        endpoint, client, studio_cfg, tmp_path, monkeypatch, restarts, expect_scene):
+    rs, stop = start_service(endpoint, studio_cfg, tmp_path)
+    taken = request(client, action="take", take="scene", scene_id="right_third").active
+    stop()
+    monkeypatch.setenv("STUDIO_RESTARTS", restarts)  # what the launcher sets: 0 at `studio up`, n after faults
+    active = Collect(client, keys.ACTIVE_SCENE, schemas.ActiveScene)
+    rs, stop = start_service(endpoint, studio_cfg, tmp_path, at_start="top")
+    try:
+        assert wait_for(lambda: active.items, timeout=10), "nothing on air after the start"
+        assert active.items[-1].scene_id == expect_scene
+        if expect_scene == "centre":  # a new take, numbered after the stored one
+            assert active.items[-1].take_id == taken.take_id + 1
+        else:  # the same take resumed
+            assert schemas.encode(active.items[-1]) == schemas.encode(taken)
+    finally:
+        stop()

@@ -19,9 +19,11 @@ controllers see no new take and no robot moves.
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -46,6 +48,18 @@ class Params(BaseModel):
     tick_hz: float = Field(10.0, gt=0.0, le=100.0)
     state_period_s: float = Field(1.0, gt=0.0, le=60.0)
     take_first: bool = False  # at start, with nothing on air: take the loaded run-down's first scene
+    # at `studio up`: "resume" the stored on-air scene (a studio restarted mid-show), or take the
+    # loaded run-down's first scene, the "top" (the demo). A restart of this service by the launcher after a
+    # fault (STUDIO_RESTARTS > 0) always resumes, so a crash never restarts the show.
+    at_start: Literal["resume", "top"] = "resume"
+
+
+def restarted_by_launcher() -> bool:
+    """True when the launcher restarted this process after a fault (it sets STUDIO_RESTARTS)."""
+    try:
+        return int(os.environ.get("STUDIO_RESTARTS", "0")) > 0
+    except ValueError:
+        return False
 
 
 def _reply(code: str, reason: str = "", **kw) -> schemas.RundownReply:
@@ -93,6 +107,11 @@ class RundownService:
         if rd is not None:
             self.sch.load(rd, now)
         active = st.on_air()
+        from_top = self.params.at_start == "top" and not restarted_by_launcher()
+        if active is not None and from_top:
+            log.info("at_start top: %s (take %d) was on air; starting the show from the top",
+                     active.scene_id, active.take_id)
+            active = None
         self.sch.last_take_id = st.last_take_id()
         with self._lock:
             if active is not None:
@@ -100,7 +119,7 @@ class RundownService:
                 step = self.sch.resume(active, st.last_take_id(), st.outcomes(active.take_id), now, own)
                 self._apply(step)
                 self._active_pub.put(active)  # the same take: controllers see nothing new
-            elif self.params.take_first and rd is not None:
+            elif (self.params.take_first or from_top) and rd is not None:
                 self._apply(self.sch.take("next", now, trigger="start", requested_by=self.svc.name))
             self._publish_state(now)
 
