@@ -8,6 +8,8 @@ from bench.common import RESULTS, table
 
 COLUMNS = {
     "middleware": ["path", "payload_bytes", "latency_p50_us", "latency_p99_us", "throughput_msgs_per_s"],
+    "startup": ["config", "services", "runs", "listed_p50_s", "listed_max_s", "slowest", "stop_s", "left_behind",
+                "load_avg_1min"],
     "sim": ["renderer", "width", "height", "render_ms_per_frame", "realtime_factor"],
     "tracker2d": ["method", "scenario", "frames", "center_err_mean_px", "center_err_median_px", "center_err_p95_px",
                   "scale_err_mean_pct", "angle_err_mean_deg", "failure_rate", "fps_single_core"],
