@@ -16,9 +16,13 @@ controller's watchdog and the handover act on):
 - ``loss_delay_frames``: for every truth-loss onset (visible fraction drops below 0.3 while the
   tracker was tracking), frames until the tracker's status is no longer tracking; the worst event
   (null without events). A loss not declared before the presenter is visible (≥ 0.3) again counts
-  as the whole episode and in ``loss_missed``. Extra: ``loss_events``, ``loss_delay_mean_frames``;
+  as the whole episode and in ``loss_missed``; one declared already in the second before the onset
+  (the occluder coming in) as 0 and in ``loss_early``. Extra: ``loss_events``, ``loss_delay_mean_frames``;
 - ``false_loss_per_1000``: tracking → not-tracking transitions at frames with visible fraction
-  ≥ 0.8, per 1000 such frames;
+  ≥ 0.8, per 1000 such frames (every such transition, also the rejection of a track that was
+  off the presenter). Extra: ``false_loss_on_target_per_1000`` counts only the transitions whose
+  last tracking frame was on the presenter (centre error < 0.25·h_true and h within ±25 %) —
+  the losses that really were false — and ``losses_off_target`` the others;
 - ``reacquire_s``: for every truth-loss episode, sim time from the first frame with visible
   fraction ≥ 0.8 again to the first frame re-acquired (status tracking and centre error
   < 0.25·h_true); the worst event. Never re-acquired before the run ends: ``reacquire_failures``;
@@ -29,8 +33,8 @@ controller's watchdog and the handover act on):
   ±10 % of the target (BENCHMARKS.md "settled") for 1.0 s (bench/rundown.py ``settle_time``);
   null if never (and counted in ``startup_failures``).
 
-``--quick``: shorter spans (the first loss/return events only). Output: the table,
-``bench/results/handover.json``.
+``--quick``: shorter spans (the first loss/return events only); ``--frames N`` one span for every
+scenario (diagnosis, with ``--dump``). Output: the table, ``bench/results/handover.json``.
 """
 from __future__ import annotations
 
@@ -53,12 +57,13 @@ CENTRE = [0.40, 0.30, 0.60, 0.48]
 TARGET = 0.18
 LOST, VISIBLE = 0.3, 0.8
 LOCK_FRAMES = 5
+EARLY_FRAMES = 25  # a loss declared up to 1 s before the truth onset counts as on time (delay 0)
 RANDOM_SPREAD_DEG = (50.0, 20.0, 20.0, 45.0, 30.0, 45.0)
 # (scenario, default frames, quick frames): spans that hold the scenario's loss and return events
-SCENARIOS = (("partial_occlusion", 275, 100), ("leave_and_return", 475, 150),
+SCENARIOS = (("partial_occlusion", 275, 175), ("leave_and_return", 475, 150),
              ("distractor_crossing", 475, 125), ("startup_random", 175, 100))
-COLUMNS = ["scenario", "camera", "frames", "loss_delay_frames", "false_loss_per_1000", "reacquire_s",
-           "wrong_target_locks", "startup_s"]
+COLUMNS = ["scenario", "camera", "frames", "loss_delay_frames", "false_loss_per_1000",
+           "false_loss_on_target_per_1000", "reacquire_s", "wrong_target_locks", "startup_s"]
 
 
 def centre_rundown(path: Path) -> Path:
@@ -107,13 +112,16 @@ def camera_rows(run: StudioRun, scenario: str) -> list[dict[str, Any]]:
         s = truth_series(run, camera)
         n = len(s.t)
         tracking, tx, ty = _track_arrays(run, camera, s.seq)
+        tracks_h = {r.msg.frame_seq: r.msg.h for r in run.track2d.get(camera, [])}
         h_true = s.hn * H
         err = np.hypot(tx - s.u * W, ty - s.v * H)
+        th = np.array([tracks_h.get(k, np.nan) for k in s.seq], dtype=float)
         with np.errstate(invalid="ignore"):
             good = tracking & (err < 0.25 * h_true)
+            on_target = good & (np.abs(th / h_true - 1.0) <= 0.25)
             wrong = tracking & ~(err <= 1.0 * h_true)
         # loss onsets and episodes (truth)
-        delays, missed, episodes = [], 0, []
+        delays, missed, early, episodes = [], 0, 0, []
         k = 1
         while k < n:
             if s.vis[k] < LOST <= s.vis[k - 1]:
@@ -128,6 +136,9 @@ def camera_rows(run: StudioRun, scenario: str) -> list[dict[str, Any]]:
                         delays.append(end - k)
                     else:
                         delays.append(j - k)
+                elif tracking[max(0, k - EARLY_FRAMES):k].any():
+                    early += 1  # declared while the occluder was coming in: before the onset, delay 0
+                    delays.append(0)
                 k = end
             k += 1
         # false losses while visible
@@ -136,6 +147,9 @@ def camera_rows(run: StudioRun, scenario: str) -> list[dict[str, Any]]:
         drops[1:] = tracking[:-1] & ~tracking[1:]
         n_vis = int(vis_ok.sum())
         false_losses = int((drops & vis_ok).sum())
+        prev_on = np.zeros(n, bool)
+        prev_on[1:] = on_target[:-1]
+        false_on_target = int((drops & vis_ok & prev_on).sum())
         # re-acquisition after each episode
         reacq, reacq_fail = [], 0
         for (k0, end) in episodes:
@@ -156,9 +170,11 @@ def camera_rows(run: StudioRun, scenario: str) -> list[dict[str, Any]]:
         row = {"scenario": scenario, "camera": camera, "robot": robot, "frames": n,
                "loss_delay_frames": int(max(delays)) if delays else None,
                "loss_delay_mean_frames": float(np.mean(delays)) if delays else None,
-               "loss_events": len(delays), "loss_missed": missed,
+               "loss_events": len(delays), "loss_missed": missed, "loss_early": early,
                "false_loss_per_1000": 1000.0 * false_losses / n_vis if n_vis else None,
                "false_losses": false_losses, "visible_frames": n_vis,
+               "false_loss_on_target_per_1000": 1000.0 * false_on_target / n_vis if n_vis else None,
+               "losses_off_target": false_losses - false_on_target,
                "reacquire_s": max(reacq) if reacq else None,
                "reacquire_mean_s": float(np.mean(reacq)) if reacq else None,
                "reacquire_events": len(reacq), "reacquire_failures": reacq_fail,
@@ -187,8 +203,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=common.RESULTS)
     ap.add_argument("--wall-budget-s", type=float, default=900.0, help="per scenario run")
     ap.add_argument("--dump", type=Path, default=None, help="also pickle each run's recording here (diagnosis)")
+    ap.add_argument("--frames", type=int, default=None, help="override every scenario's span (diagnosis)")
     args = ap.parse_args(argv)
-    spans = {s: (q if args.quick else d) for s, d, q in SCENARIOS}
+    spans = {s: (args.frames or (q if args.quick else d)) for s, d, q in SCENARIOS}
     rows, info, renderer = [], {}, None
     with tempfile.TemporaryDirectory(prefix="bench-handover-") as tmpd:
         tmp = Path(tmpd)

@@ -1,5 +1,6 @@
 """Handover service through real Zenoh sessions: lost camera → init from the overhead estimate,
-presenter out of view → look_at to the controller, overhead lost too → face re-detection."""
+presenter out of view → look_at to the controller, overhead lost too → face re-detection; wrong
+locks and coasting caught; restarted trackers initialized; timers on frame (sim) time."""
 from __future__ import annotations
 
 import threading
@@ -47,20 +48,22 @@ def handover(router, client_factory):
     cfg = ServiceConfig(name="handover", kind="handover", studio=studio,
                         zenoh=ZenohSettings(mode="client", connect=[router]))
     svc = Service(cfg, install_signals=False)
-    h = Handover(svc, HandoverParams(retry_s=0.05))
+    h = Handover(svc, HandoverParams(retry_s=0.05, redetect_after_s=0.1))
     svc.subscribe(keys.TRACK3D, schemas.Track3D, h.on_track3d)
     svc.subscribe(keys.TRACK2D_ALL, schemas.Track2D, h.on_track2d)
     svc.subscribe(keys.ROBOT_STATE_ALL, schemas.RobotState, h.on_robot_state)
     t = threading.Thread(target=svc.run, args=(h.step, 0.02), daemon=True)
     t.start()
     user = client_factory()
-    got: dict[str, list] = {"tracker": [], "control": [], "state": []}
+    got: dict[str, list] = {"tracker": [], "control": [], "state": [], "events": []}
     user.declare_subscriber(keys.tracker_command("cam1"), lambda s: got["tracker"].append(
         schemas.decode(schemas.TrackerCommand, s.payload.to_bytes())))
     user.declare_subscriber(keys.controller_command("rx160l"), lambda s: got["control"].append(
         schemas.decode(schemas.ControlCommand, s.payload.to_bytes())))
     user.declare_subscriber(keys.camera_state("cam1"), lambda s: got["state"].append(
         schemas.decode(schemas.CameraState, s.payload.to_bytes())))
+    user.declare_subscriber(keys.event("handover"), lambda s: got["events"].append(
+        schemas.decode(schemas.Event, s.payload.to_bytes())))
     time.sleep(0.3)
     yield user, got, studio
     svc.close()
@@ -71,54 +74,150 @@ def _put(session, key, msg):
     session.put(key, schemas.encode(msg))
 
 
-def _feed(user, presenter_xy, cam_pose7, track_status="lost", overhead_status="tracking", n=8):
-    for i in range(n):
-        _put(user, keys.TRACK3D, schemas.Track3D(frame_seq=i, sim_time=i * 0.04, wall_time=time.time(),
-                                                 x=presenter_xy[0], y=presenter_xy[1], z=0.0, spread=[0.05] * 3,
-                                                 likelihood=0.0 if overhead_status == "lost" else 0.8,
-                                                 status=overhead_status))
-        _put(user, keys.robot_state("rx160l"), schemas.RobotState(
-            robot="rx160l", seq=i, sim_time=0, wall_time=time.time(), q=[0.0] * 6, qd=[0.0] * 6,
-            flange_pose=cam_pose7, camera_pose=cam_pose7, zoom_hfov_deg=40.0, focus_m=4.0))
-        _put(user, keys.track2d("cam1"), schemas.Track2D(
-            camera="cam1", frame_seq=i, sim_time=0, wall_time=time.time(), x=0, y=0, h=0, theta=0,
-            covariance=[0.0] * 16, likelihood=0.0, status=track_status))
-        time.sleep(0.03)
+FRONT = ((0.0, -4.0, 1.6), (0.0, 0.0, 1.5))  # camera 4 m in front of the set, looking at it
+
+
+class Feeder:
+    """Scripted frames: overhead estimate, robot state and cam1's track at the same frame time."""
+
+    def __init__(self, user, studio, cam_pose7, hfov=40.0, dt=0.04):
+        self.user, self.pose7, self.hfov, self.dt = user, cam_pose7, hfov, dt
+        self.height_m = studio.presenter.height_m
+        self.k = 0
+
+    def projected(self, xy):
+        return project_presenter(pose7_matrix(self.pose7), self.hfov, 640, 480, (xy[0], xy[1], 0.0), self.height_m)
+
+    def frame(self, presenter_xy, status="tracking", track=None, likelihood=0.8, sd_x=1.0,
+              overhead_status="tracking", wall_sleep=0.03):
+        """One frame; ``track`` = (x, y, h) of cam1's track (default: on the projected presenter)."""
+        k, t = self.k, self.k * self.dt
+        self.k += 1
+        _put(self.user, keys.TRACK3D, schemas.Track3D(
+            frame_seq=k, sim_time=t, wall_time=time.time(), x=presenter_xy[0], y=presenter_xy[1], z=0.0,
+            spread=[0.05] * 3, likelihood=0.0 if overhead_status == "lost" else 0.05, status=overhead_status))
+        _put(self.user, keys.robot_state("rx160l"), schemas.RobotState(
+            robot="rx160l", seq=k, sim_time=t, wall_time=time.time(), q=[0.0] * 6, qd=[0.0] * 6,
+            flange_pose=self.pose7, camera_pose=self.pose7, zoom_hfov_deg=self.hfov, focus_m=4.0))
+        if track is None:
+            p = self.projected(presenter_xy)
+            track = (p.x, p.y, p.h)
+        if status == "initializing":
+            track, likelihood = (0.0, 0.0, 0.0), 0.0
+        cov = [0.0] * 16
+        cov[0] = cov[5] = sd_x * sd_x
+        _put(self.user, keys.track2d("cam1"), schemas.Track2D(
+            camera="cam1", frame_seq=k, sim_time=t, wall_time=time.time(), x=track[0], y=track[1], h=track[2],
+            theta=0.0, covariance=cov, likelihood=likelihood, status=status))
+        time.sleep(wall_sleep)
+
+    def frames(self, n, *a, **kw):
+        for _ in range(n):
+            self.frame(*a, **kw)
+
+
+def _inits(got):
+    return [c for c in got["tracker"] if c.action == "init"]
 
 
 def test_lost_camera_is_initialized_from_the_overhead_projection(handover):
     user, got, studio = handover
-    pose = _look_at_pose7((0.0, -4.0, 1.6), (0.0, 0.0, 1.5))
-    _feed(user, (0.3, 0.2), pose)
-    assert wait_for(lambda: any(c.action == "init" for c in got["tracker"]), 5), got
-    init = next(c for c in got["tracker"] if c.action == "init")
-    want = project_presenter(pose7_matrix(pose), 40.0, 640, 480, (0.3, 0.2, 0.0), studio.presenter.height_m)
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(8, (0.3, 0.2), status="lost")
+    assert wait_for(lambda: _inits(got), 5), got
+    init = _inits(got)[0]
+    want = f.projected((0.3, 0.2))
     assert init.x == pytest.approx(want.x, abs=1e-6) and init.y == pytest.approx(want.y, abs=1e-6)
     assert init.h == pytest.approx(want.h, abs=1e-6) and init.h > 20
     assert wait_for(lambda: any(s.state == "reinitializing" for s in got["state"]), 3)
+    # the tracker takes the init and tracks the presenter: confirmed, tracking again
+    f.frames(8, (0.3, 0.2))
+    assert wait_for(lambda: any(s.state == "tracking" for s in got["state"]), 3), got["state"]
+    ev = [e for e in got["events"] if e.kind == "reacquired" and e.camera == "cam1"]
+    assert ev and ev[0].latency_ms is not None and ev[0].latency_ms == pytest.approx(
+        (8 + 3) * 40.0, abs=2 * 40.0 + 1e-6)  # frame time since the loss, not wall time
+
+
+def test_restarted_tracker_coming_back_initializing_is_initialized(handover):
+    user, got, studio = handover
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(10, (0.3, 0.2))  # tracking the presenter
+    assert not _inits(got)
+    f.frames(6, (0.3, 0.2), status="initializing")  # killed, restarted: a fresh tracker
+    assert wait_for(lambda: _inits(got), 5), got
+    assert not any(c.action == "look_at" for c in got["control"])  # in view: the robot stays put
 
 
 def test_presenter_out_of_view_asks_the_controller_to_look(handover):
-    user, got, _ = handover
-    pose = _look_at_pose7((0.0, -4.0, 1.6), (-6.0, -2.0, 1.5))  # looking far to the side
-    _feed(user, (1.0, 0.5), pose)
+    user, got, studio = handover
+    f = Feeder(user, studio, _look_at_pose7((0.0, -4.0, 1.6), (-6.0, -2.0, 1.5)))  # looking far to the side
+    f.frames(8, (1.0, 0.5), status="lost")
     assert wait_for(lambda: any(c.action == "look_at" for c in got["control"]), 5), got
     la = next(c for c in got["control"] if c.action == "look_at")
     assert la.target[:2] == pytest.approx([1.0, 0.5])
-    assert not any(c.action == "init" for c in got["tracker"])
+    assert not _inits(got)
 
 
 def test_overhead_lost_falls_back_to_face_detection(handover):
-    user, got, _ = handover
-    pose = _look_at_pose7((0.0, -4.0, 1.6), (0.0, 0.0, 1.5))
-    _feed(user, (0.3, 0.2), pose, overhead_status="lost")
+    user, got, studio = handover
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(8, (0.3, 0.2), status="lost", overhead_status="lost")
     assert wait_for(lambda: any(c.action == "redetect" for c in got["tracker"]), 5), got
-    assert not any(c.action == "init" for c in got["tracker"])
+    assert not _inits(got)
 
 
 def test_tracking_camera_is_left_alone(handover):
-    user, got, _ = handover
-    pose = _look_at_pose7((0.0, -4.0, 1.6), (0.0, 0.0, 1.5))
-    _feed(user, (0.3, 0.2), pose, track_status="tracking")
+    user, got, studio = handover
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(25, (0.3, 0.2))
     time.sleep(0.3)
     assert got["tracker"] == [] and got["control"] == []
+
+
+def test_wrong_lock_far_from_the_overhead_estimate_is_stopped_and_reinitialized(handover):
+    user, got, studio = handover
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(10, (0.3, 0.2))
+    p = f.projected((0.3, 0.2))
+    # the tracker slides onto something 2·h to the side, with a fine likelihood
+    f.frames(6, (0.3, 0.2), track=(p.x + 2 * p.h, p.y, p.h), likelihood=0.75)
+    assert wait_for(lambda: any(c.action == "stop" for c in got["tracker"]), 5), got
+    f.frames(6, (0.3, 0.2), status="stopped")
+    assert wait_for(lambda: _inits(got), 5), got
+    assert _inits(got)[0].x == pytest.approx(p.x, abs=1e-6)
+    loss = next(e for e in got["events"] if e.kind == "loss" and e.camera == "cam1")
+    assert loss.data["cause"] == "off_projection" and "overhead estimate" in loss.reason
+
+
+def test_coasting_tracker_is_declared_lost_at_once(handover):
+    user, got, studio = handover
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(10, (0.3, 0.2))
+    p = f.projected((0.3, 0.2))
+    for sd in (0.12 * p.h, 0.17 * p.h):  # fits refused: the filter coasts, the likelihood sags
+        f.frame((0.3, 0.2), likelihood=0.35, sd_x=sd)
+    assert wait_for(lambda: any(c.action == "stop" for c in got["tracker"]), 5), got
+    loss = next(e for e in got["events"] if e.kind == "loss" and e.camera == "cam1")
+    assert loss.data["cause"] == "coasting" and loss.sim_time == pytest.approx(11 * 0.04)
+
+
+def test_retry_timer_runs_on_frame_time_not_wall_time(handover):
+    user, got, studio = handover
+    f = Feeder(user, studio, _look_at_pose7(*FRONT), dt=0.005)
+    # 8 frames over 0.04 s of frame time but ~0.8 s of wall time: retry_s = 0.05 allows one init only
+    f.frames(8, (0.3, 0.2), status="lost", wall_sleep=0.1)
+    assert wait_for(lambda: _inits(got), 5)
+    time.sleep(0.2)
+    assert len(_inits(got)) == 1, got["tracker"]
+
+
+def test_bad_monitor_params_name_the_key(router):
+    from middleware.config import ConfigError
+
+    cfg = ServiceConfig(name="handover", kind="handover", studio=load_studio(),
+                        zenoh=ZenohSettings(mode="client", connect=[router]))
+    with Service(cfg, install_signals=False) as svc:
+        with pytest.raises(ConfigError, match=r"services\[handover\]\.params\.monitor"):
+            Handover(svc, HandoverParams(monitor={"coast_frames": 0}))
+        with pytest.raises(ConfigError, match=r"camera_loss"):
+            Handover(svc, HandoverParams(camera_loss={"no_such": 1}))

@@ -1,49 +1,71 @@
 """Handover service (paper Sec. III-A and III-E; issue 7 §2–§4): one process for the studio.
 
-For every robot camera whose person tracker is not tracking (lost, or initializing at start-up):
+Every camera track goes through :class:`~services.handover.loss.TrackMonitor` — the paper's
+likelihood test P(z | s̄) < 10 % P_ref with the adaptive P_ref at its core, plus the coasting,
+distance-to-the-overhead-estimate and confirmation tests on evidence this service has anyway (the
+tracks' covariance and the overhead 3D estimate projected into the camera; why each: loss.py).
+When the monitor declares a loss the handover stops that camera's tracker, so the controller's
+watchdog (it reads the track status) holds the robot still, and re-initializes it:
 
 1. the overhead 3D estimate is fresh and not lost → project it into that camera with the robot's
    current camera pose (forward kinematics, carried in ``RobotState.camera_pose``) and zoom;
-   in view → ``TrackerCommand(init, x, y, h, θ)``  (state ``reinitializing``);
+   in view → ``TrackerCommand(init, x, y, h, θ)`` and ``start`` (state ``reinitializing``; the
+   monitor confirms the new lock over its first frames or rejects it, then ``tracking``);
    out of view → ``ControlCommand(look_at)`` to that robot's controller so it brings the presenter
    into view first (state ``searching``);
-2. the overhead tracker is lost too → ``TrackerCommand(redetect)``: frontal-face detection.
+2. the overhead tracker is lost too (for ``redetect_after_s``) → ``TrackerCommand(redetect)``:
+   frontal-face detection in the tracker.
 
-While a camera is not tracking its controller holds the robot still (the controller's watchdog
-reads the track status). Every step is an ``Event`` with its reason and latency (since the loss).
-The overhead tracker's own likelihood goes through the same loss test as the camera trackers
-(:mod:`services.handover.loss`). Per-camera state for operators on ``keys.camera_state``.
+The same holds at start-up and after a tracker restart: a tracker that reports ``initializing``
+(or ``lost`` by its own tests) is initialized from the overhead estimate, and a lock the tracker
+found by itself (its automatic face detection) is confirmed like any other initialization.
+
+All timers run on the simulation/frame time the messages carry (``sim_time``: in lockstep the
+results do not depend on the machine's speed; with real cameras it is the frame clock), never on
+the wall clock; decisions are taken as each camera's tracks arrive. Every step is an ``Event``
+with its reason and latency (frame time since the loss, ms). The overhead tracker's own likelihood
+goes through the paper's test as well. Per-camera state for operators on ``keys.camera_state``.
 """
 from __future__ import annotations
 
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from middleware import keys, schemas
-from middleware.config import validate
+from middleware.config import ConfigError, validate
 from middleware.service import Service, ServiceConfig, run_main
 
-from .loss import LossParams, LossTest
-from .projection import project_presenter
+from .loss import LossParams, LossTest, MonitorParams, TrackMonitor
+from .projection import OmegaPose, project_presenter
 
 log = logging.getLogger("studio.handover")
+
+# camera tracks: P_ref not below 0.3 (a lock on the presenter scores 0.5-0.9, see loss.py); no
+# self-recovery: a lost camera is re-initialized by the handover
+CAMERA_LOSS_DEFAULTS = {"p_ref_floor": 0.3, "recover_pct": None}
 
 
 class HandoverParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-    retry_s: float = Field(0.4, gt=0, le=10)  # between two re-initialization attempts of one camera
+    # all times in seconds of frame (sim) time
+    retry_s: float = Field(0.2, gt=0, le=10)  # between two re-initialization attempts of one camera
+    look_at_retry_s: float = Field(1.0, gt=0, le=30)  # between two look_at requests to one robot
+    redetect_after_s: float = Field(1.0, ge=0, le=60)  # overhead unusable this long → face detection
     redetect_retry_s: float = Field(2.0, gt=0, le=60)  # between two face re-detection requests
-    overhead_max_age_s: float = Field(0.5, gt=0)
+    overhead_max_age_s: float = Field(0.5, gt=0)  # overhead estimate older than the track: unusable
     robot_state_max_age_s: float = Field(0.5, gt=0)
+    match_s: float = Field(0.1, gt=0)  # overhead / robot state this close to a track's time for the distance test
     margin_px: float = Field(20.0, ge=0)  # presenter must be this far inside the image to init
     period_s: float = Field(0.04, gt=0, le=1)
     overhead_loss: dict = {}  # LossParams overrides for the overhead track
-    camera_loss: dict = {}  # LossParams overrides for the camera tracks (issue 7 §1: every tracker)
+    camera_loss: dict = {}  # LossParams overrides for the camera tracks (over CAMERA_LOSS_DEFAULTS)
+    monitor: dict = {}  # MonitorParams overrides (coasting, distance, confirmation tests)
     # no init while the robot sweeps (e.g. a look_at): the projection is stale within a frame and
     # the tracker could not follow an image moving that fast; retried after retry_s
     max_init_joint_speed: float = Field(0.35, gt=0)  # rad/s, any joint
@@ -64,135 +86,198 @@ def pose7_matrix(p: list[float]) -> np.ndarray:
     return T
 
 
+def _nearest(hist, t: float, max_dt: float):
+    """The entry of ``hist`` (deque of (time, item)) closest to ``t``, if within ``max_dt``."""
+    best, best_dt = None, max_dt
+    for ts, item in reversed(hist):
+        dt = abs(ts - t)
+        if dt <= best_dt:
+            best, best_dt = item, dt
+        elif ts < t - max_dt:
+            break
+    return best
+
+
 @dataclass
 class CameraHandover:
     camera: str
     robot: str
     width: int
     height: int
+    monitor: TrackMonitor
     state: str = "initializing"
-    since: float = field(default_factory=time.time)
-    lost_at: float | None = None
-    last_attempt: float = 0.0
+    since: float = field(default_factory=time.time)  # wall time of the last state change (operators)
+    lost_at: float | None = None  # frame time of the loss (latency of every later step)
+    unusable_since: float | None = None  # frame time since which the overhead could not help
+    last_attempt: float = -1e9
+    last_look_at: float = -1e9
     last_redetect: float = -1e9
     last_event: str = ""
     last_track: schemas.Track2D | None = None
-    loss: LossTest = field(default_factory=LossTest)  # the likelihood test on this camera's track
-    held: bool = False  # we stopped its tracker after a likelihood loss (the controller holds)
-    grace: int = 0  # frames after a (re-)initialization the loss test waits: the fit converges first
+    held: bool = False  # we stopped its tracker after a loss (the controller holds)
+    begun: bool = False  # the monitor runs on the current lock
 
 
 class Handover:
-    """The decision logic, fed by the service's subscriptions (time passed in)."""
+    """The decision logic, fed by the service's subscriptions (time from the messages)."""
 
     def __init__(self, svc: Service, params: HandoverParams) -> None:
         self.svc = svc
         self.p = params
         studio = svc.studio
         self.height_m = studio.presenter.height_m
+        where = f"services[{svc.name}].params"
+        cam_loss = self._params(LossParams, {**CAMERA_LOSS_DEFAULTS, **params.camera_loss}, f"{where}.camera_loss")
+        mon = self._params(MonitorParams, params.monitor, f"{where}.monitor")
         self.cams = {r.camera.id: CameraHandover(r.camera.id, r.id, r.camera.width, r.camera.height,
-                                                 loss=LossTest(LossParams(**params.camera_loss)))
+                                                 monitor=TrackMonitor(LossTest(cam_loss), mon))
                      for r in studio.robots}
-        self.overhead_loss = LossTest(LossParams(**params.overhead_loss))
-        self.overhead: schemas.Track3D | None = None
-        self.overhead_wall = 0.0
-        self.overhead_lost = True
-        self.robot_states: dict[str, tuple[schemas.RobotState, float]] = {}
-        self.lock = threading.Lock()
+        self.overhead_loss = LossTest(self._params(LossParams, params.overhead_loss, f"{where}.overhead_loss"))
+        self.overhead: deque[tuple[float, tuple[schemas.Track3D, bool]]] = deque(maxlen=64)
+        self.robot_states: dict[str, deque[tuple[float, schemas.RobotState]]] = {}
+        self.now = 0.0  # newest frame time seen
+        self.lock = threading.RLock()
+        self._last_pub = 0.0
+
+    @staticmethod
+    def _params(cls, overrides: dict, where: str):
+        try:
+            return cls(**overrides)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"invalid config {where}: {exc}") from None
 
     # -- inputs ---------------------------------------------------------------
     def on_track3d(self, t: schemas.Track3D, _key: str) -> None:
-        d = self.overhead_loss.update(t.likelihood)
         with self.lock:
-            self.overhead = t
-            self.overhead_wall = time.monotonic()
-            self.overhead_lost = t.status != "tracking" or d.lost
-        if d.changed:
+            d = self.overhead_loss.update(t.likelihood) if t.status == "tracking" else None
+            lost = t.status != "tracking" or (d is not None and d.lost)
+            self.overhead.append((t.sim_time, (t, lost)))
+            self.now = max(self.now, t.sim_time)
+        if d is not None and d.changed:
             self.svc.event("loss" if d.lost else "reacquired",
                            f"overhead tracker {'lost' if d.lost else 'tracking again'}: likelihood "
-                           f"{d.likelihood:.3g} vs P_ref {d.p_ref:.3g}", camera="overhead")
+                           f"{d.likelihood:.3g} vs P_ref {d.p_ref:.3g}", camera="overhead", sim_time=t.sim_time)
 
     def on_robot_state(self, s: schemas.RobotState, _key: str) -> None:
-        self.robot_states[s.robot] = (s, time.monotonic())
+        with self.lock:
+            self.robot_states.setdefault(s.robot, deque(maxlen=64)).append((s.sim_time, s))
 
     def on_track2d(self, t: schemas.Track2D, _key: str) -> None:
         cam = self.cams.get(t.camera)
         if cam is None:
             self.svc.counters["unknown_camera"] += 1
             return
-        now = time.time()
-        cam.last_track = t
-        if t.status == "tracking":
-            if cam.state != "tracking":
-                cam.held = False
-                cam.loss.reinit()  # (re-)initialized onto the presenter: P_ref kept, learnt if new
-                cam.grace = cam.loss.params.init_frames
-                latency = (now - cam.lost_at) * 1000 if cam.lost_at else None
-                self._set(cam, "tracking", "reacquired", f"{cam.camera} tracking again", latency)
-                cam.lost_at = None
-            if cam.grace > 0:
-                cam.grace -= 1
+        with self.lock:
+            now = t.sim_time
+            self.now = max(self.now, now)
+            cam.last_track = t
+            if t.status == "tracking":
+                self._on_tracking(cam, t)
+            elif t.status == "stopped" and not cam.held:
+                if cam.state != "stopped":  # stopped by an operator: leave it alone
+                    self._set(cam, "stopped", "", "")
                 return
-            d = cam.loss.update(t.likelihood)
-            if d.lost:
-                # P(z | s̄) < P_min: the tracker follows something else (an occluder, the background).
-                # Stop it so the controller's watchdog holds the robot, then re-initialize below.
-                self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
-                    camera=cam.camera, action="stop", reason="likelihood loss (handover)"))
-                cam.held, cam.lost_at, cam.last_attempt = True, now, 0.0
-                self._set(cam, "lost", "loss", f"{cam.camera}: likelihood {d.likelihood:.3g} < P_min "
-                          f"{d.p_min:.3g} ({cam.loss.params.p_min_pct:g} % of P_ref {d.p_ref:.3g})")
-            return
-        if t.status == "stopped" and cam.held:
-            return  # stopped by us after a loss: still lost, re-initialization continues
-        if t.status == "stopped":
-            if cam.state != "stopped":
-                self._set(cam, "stopped", "", "")
-            return
-        if cam.state == "tracking":
-            cam.lost_at = now
-            self._set(cam, "lost", "loss", f"{cam.camera} tracker reports {t.status} "
-                      f"(likelihood {t.likelihood:.3g})")
-        elif cam.lost_at is None:
-            cam.lost_at = now
+            elif t.status != "stopped":  # initializing, or lost by the tracker's own tests
+                # (while an init of ours is on its way, the tracker still reports its old status)
+                if cam.state == "tracking" or (cam.state == "reinitializing" and cam.begun):
+                    if cam.state == "tracking":
+                        cam.lost_at = now
+                    self._set(cam, "lost", "loss", f"{cam.camera} tracker reports {t.status} "
+                              f"(likelihood {t.likelihood:.3g})", sim_time=now, data={"cause": "tracker"})
+                elif cam.state == "stopped":
+                    self._set(cam, "initializing", "", "")
+                cam.begun = False
+                if cam.lost_at is None:
+                    cam.lost_at = now
+            self._maybe_acquire(cam, now)
+
+    def _on_tracking(self, cam: CameraHandover, t: schemas.Track2D) -> None:
+        now = t.sim_time
+        if not cam.begun:  # a new lock: ours (init), or the tracker's own face detection
+            cam.monitor.begin()
+            cam.begun = True
+            if cam.state != "reinitializing":
+                self._set(cam, "reinitializing", "", "")
+        var_x = t.covariance[0] if t.covariance else 0.0
+        md = cam.monitor.update(t.likelihood, t.x, t.y, t.h, var_x, self._projection(cam, now))
+        if md.lost:
+            # the tracker follows something else (an occluder, the background, another person):
+            # stop it so the controller's watchdog holds the robot, then re-initialize
+            self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
+                camera=cam.camera, action="stop", reason=f"loss ({md.cause}), handover"))
+            cam.held, cam.begun = True, False
+            again = cam.state == "reinitializing" and cam.lost_at is not None
+            if not again:
+                cam.lost_at = now
+            cam.last_attempt = now  # the tracker needs a frame to stop
+            self._set(cam, "lost", "loss", f"{cam.camera}: {md.reason}", self._latency(cam, now) if again else None,
+                      sim_time=now, data={"cause": md.cause})
+        elif not md.confirming and cam.state != "tracking":
+            self._set(cam, "tracking", "reacquired", f"{cam.camera} tracking again", self._latency(cam, now),
+                      sim_time=now)
+            cam.held, cam.lost_at, cam.unusable_since = False, None, None
 
     # -- decisions ------------------------------------------------------------
     def step(self) -> None:
-        now_m = time.monotonic()
-        for cam in self.cams.values():
-            if cam.state in ("tracking", "stopped"):
-                continue
-            if cam.last_track is None:
-                continue  # no tracker alive for this camera yet
-            if now_m - cam.last_attempt < self.p.retry_s:
-                continue
-            cam.last_attempt = now_m
-            self._acquire(cam, now_m)
+        """Periodic (wall clock): the operator states only; decisions are taken per track."""
         self._publish_states()
 
-    def _acquire(self, cam: CameraHandover, now_m: float) -> None:
-        latency = (time.time() - cam.lost_at) * 1000 if cam.lost_at else None
-        with self.lock:
-            ov, ov_age, ov_lost = self.overhead, now_m - self.overhead_wall, self.overhead_lost
-        rs = self.robot_states.get(cam.robot)
-        if ov is None or ov_lost or ov_age > self.p.overhead_max_age_s:
-            if now_m - cam.last_redetect < self.p.redetect_retry_s:
+    def _usable_overhead(self, t: float, max_dt: float) -> schemas.Track3D | None:
+        rec = _nearest(self.overhead, t, max_dt)
+        if rec is None or rec[1]:
+            return None
+        return rec[0]
+
+    def _projection(self, cam: CameraHandover, t: float) -> OmegaPose | None:
+        """The overhead estimate projected into the camera at frame time ``t`` (None if unusable)."""
+        ov = self._usable_overhead(t, self.p.match_s)
+        rs = _nearest(self.robot_states.get(cam.robot, ()), t, self.p.match_s)
+        if ov is None or rs is None:
+            return None
+        pose = project_presenter(pose7_matrix(rs.camera_pose), rs.zoom_hfov_deg, cam.width, cam.height,
+                                 (ov.x, ov.y, ov.z), self.height_m)
+        return pose if pose.depth_m > 0.05 else None
+
+    def _latency(self, cam: CameraHandover, now: float) -> float | None:
+        return (now - cam.lost_at) * 1000.0 if cam.lost_at is not None else None
+
+    def _maybe_acquire(self, cam: CameraHandover, now: float) -> None:
+        if cam.state in ("tracking", "stopped") or cam.begun:
+            return  # tracking, an operator's stop, or a new lock being confirmed
+        if now - cam.last_attempt < self.p.retry_s:
+            return
+        self._acquire(cam, now)
+
+    def _acquire(self, cam: CameraHandover, now: float) -> None:
+        latency = self._latency(cam, now)
+        ov = self._usable_overhead(now, self.p.overhead_max_age_s)
+        if ov is None:
+            if cam.unusable_since is None:
+                cam.unusable_since = now
+            if now - cam.unusable_since < self.p.redetect_after_s:
+                return  # the overhead tracker may be starting or recovering: wait for it first
+            if now - cam.last_redetect < self.p.redetect_retry_s:
                 return  # face detection is running in the tracker: give it time
-            cam.last_redetect = now_m
-            why = "overhead tracker lost" if ov is not None and ov_lost else "no fresh overhead estimate"
+            cam.last_redetect = cam.last_attempt = now
+            rec = _nearest(self.overhead, now, self.p.overhead_max_age_s)
+            why = "overhead tracker lost" if rec is not None else "no fresh overhead estimate"
             self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
                 camera=cam.camera, action="redetect", reason=f"{why}: face re-detection"))
-            self._set(cam, "searching", "reinit", f"{cam.camera}: {why}, asked for face re-detection", latency)
+            self._set(cam, "searching", "reinit", f"{cam.camera}: {why}, asked for face re-detection", latency,
+                      sim_time=now)
             return
-        if rs is None or now_m - rs[1] > self.p.robot_state_max_age_s:
+        cam.unusable_since = None
+        hist = self.robot_states.get(cam.robot)
+        if not hist or now - hist[-1][0] > self.p.robot_state_max_age_s:
             self.svc.counters["no_robot_state"] += 1
             return
-        state = rs[0]
+        state = hist[-1][1]
         if max((abs(v) for v in state.qd), default=0.0) > self.p.max_init_joint_speed:
             self.svc.counters["init_deferred_moving"] += 1
             return
         pose = project_presenter(pose7_matrix(state.camera_pose), state.zoom_hfov_deg, cam.width, cam.height,
                                  (ov.x, ov.y, ov.z), self.height_m, margin_px=self.p.margin_px)
+        cam.last_attempt = now
         if pose.in_view and pose.h > 4:
             self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
                 camera=cam.camera, action="init", x=pose.x, y=pose.y, h=pose.h, theta=pose.theta,
@@ -201,23 +286,28 @@ class Handover:
                 self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
                     camera=cam.camera, action="start", reason="handover from the overhead tracker"))
             self._set(cam, "reinitializing", "handover",
-                      f"{cam.camera}: init from overhead at ({pose.x:.0f}, {pose.y:.0f}) h {pose.h:.0f} px", latency)
+                      f"{cam.camera}: init from overhead at ({pose.x:.0f}, {pose.y:.0f}) h {pose.h:.0f} px", latency,
+                      sim_time=now)
         else:
+            if now - cam.last_look_at < self.p.look_at_retry_s:
+                return
+            cam.last_look_at = now
             target = [ov.x, ov.y, ov.z + 0.9 * self.height_m]
             self.svc.put(keys.controller_command(cam.robot), schemas.ControlCommand(
                 robot=cam.robot, action="look_at", target=target, wall_time=time.time(),
                 reason=f"presenter out of {cam.camera}'s view"))
             self._set(cam, "searching", "search", f"{cam.camera}: presenter out of view, "
-                      f"asked {cam.robot} to look at ({ov.x:.2f}, {ov.y:.2f})", latency)
+                      f"asked {cam.robot} to look at ({ov.x:.2f}, {ov.y:.2f})", latency, sim_time=now)
 
-    def _set(self, cam: CameraHandover, state: str, kind: str, reason: str, latency_ms: float | None = None) -> None:
+    def _set(self, cam: CameraHandover, state: str, kind: str, reason: str, latency_ms: float | None = None,
+             **fields) -> None:
         changed = state != cam.state
         if changed:
             cam.state = state
             cam.since = time.time()
         if kind and (changed or reason != cam.last_event):
             cam.last_event = reason
-            self.svc.event(kind, reason, camera=cam.camera, robot=cam.robot, latency_ms=latency_ms)
+            self.svc.event(kind, reason, camera=cam.camera, robot=cam.robot, latency_ms=latency_ms, **fields)
         if changed:
             self._publish(cam)
 
@@ -225,16 +315,17 @@ class Handover:
         t = cam.last_track
         self.svc.put(keys.camera_state(cam.camera), schemas.CameraState(
             camera=cam.camera, state=cam.state, since_wall=cam.since, wall_time=time.time(),
-            likelihood=t.likelihood if t else 0.0, last_event=cam.last_event))
+            likelihood=t.likelihood if t else 0.0, p_ref=cam.monitor.loss.p_ref_used, last_event=cam.last_event))
 
     def _publish_states(self) -> None:
         now = time.time()
-        if now - getattr(self, "_last_pub", 0.0) < 0.5:
+        if now - self._last_pub < 0.5:
             return
         self._last_pub = now
-        for cam in self.cams.values():
-            self._publish(cam)
-        self.svc.gauges.update({f"{c.camera}_tracking": float(c.state == "tracking") for c in self.cams.values()})
+        with self.lock:
+            for cam in self.cams.values():
+                self._publish(cam)
+            self.svc.gauges.update({f"{c.camera}_tracking": float(c.state == "tracking") for c in self.cams.values()})
 
 
 def main(cfg: ServiceConfig) -> None:

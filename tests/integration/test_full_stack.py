@@ -136,8 +136,13 @@ def test_5_occlusion_loss_handover_reacquire(studio, api):
     assert hidden, "the flat never hid the presenter from cam1 (scenario geometry)"
     t_hidden = hidden[0].sim_time
     tracks = {m.msg.frame_seq: m.msg for m in studio.track2d["cam1"]}
-    lost = [t for t in tracks.values() if t.status == "lost" and t.sim_time >= t_hidden - 0.2]
-    assert lost and lost[0].sim_time - t_hidden <= 3 / 25 + 1e-6, "loss not declared within 3 frames"
+    # the loss is declared by the handover's loss test (issue 7): its `loss` event carries the sim time
+    # of the track it judged; the tracker itself may report `lost` first (presenter out of the image)
+    losses = sorted([e.msg.sim_time for e in studio.events if e.msg.source == "handover" and e.msg.kind == "loss"
+                     and e.msg.camera == "cam1" and e.msg.sim_time is not None and e.msg.sim_time >= t_hidden - 0.2]
+                    + [t.sim_time for t in tracks.values() if t.status == "lost" and t.sim_time >= t_hidden - 0.2])
+    assert losses and losses[0] - t_hidden <= 3 / 25 + 1e-6, \
+        f"loss not declared within 3 frames of {t_hidden:.2f} s: {losses[:3]}"
     back = next(m.sim_time for m in rows if m.sim_time > hidden[-1].sim_time and m.visible_fraction >= 0.8)
     truth_by_seq = {m.frame_seq: m for m in rows}
     reacq = next((t.sim_time for s, t in sorted(tracks.items()) if t.sim_time >= back and t.status == "tracking"
