@@ -66,7 +66,7 @@ class Loop:
         x0, y0, x1, y1 = self.scene.roi
         self.frames.append((self.t, x / W, y / H, x0 <= x / W <= x1 and y0 <= y / H <= y1))
         tr = F.TrackSample(x, y, f * 0.27 / Xc[2], vx, vy, self.t, W, H)
-        self.pending.append((self.t + self.latency, tr, self.mapper.camera_rates(self.traj.q, self.traj.dq)))
+        self.pending.append((self.t + self.latency, tr, (Tc, self.hfov)))  # the camera at the frame time
 
     def run(self, seconds: float):
         n = int(round(seconds / CYCLE_S))
@@ -75,11 +75,11 @@ class Loop:
             if round(self.t / CYCLE_S) % 10 == 0:  # 25 Hz frames
                 self._shoot(Tc)
             while self.pending and self.pending[0][0] <= self.t + 1e-9:
-                _, self.track, self.rates = self.pending.pop(0)
+                _, self.track, self.frame_cam = self.pending.pop(0)
             if self.track is None:
                 self.traj.step_stop()
             else:
-                out = self.law.update(self.track, Tc, self.t, self.hfov, self.presenter(self.t), self.rates)
+                out = self.law.update(self.track, Tc, self.t, self.hfov, self.presenter(self.t), self.frame_cam)
                 zo = self.zoom.update(self.track, self.scene, self.hfov, CYCLE_S, Tc[:3, 3],
                                       self.presenter(self.t), out.inside_roi)
                 self.hfov = zo.hfov_deg
@@ -174,12 +174,74 @@ def test_scene_validation_names_the_bad_field():
 
 # --------------------------------------------------------------------- latency compensation
 
-def test_latency_compensation_extrapolates_the_track_to_now():
+def _yawed(T: np.ndarray, angle: float) -> np.ndarray:
+    """``T`` turned by ``angle`` about the world vertical through its own origin (a pure pan)."""
+    c, s_ = math.cos(angle), math.sin(angle)
+    out = T.copy()
+    out[:3, :3] = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ T[:3, :3]
+    return out
+
+
+def _pixel(Tc: np.ndarray, P: np.ndarray, hfov: float = 40.0) -> tuple[float, float]:
+    Xc = np.linalg.inv(Tc) @ np.append(P, 1.0)
+    f = (W / 2) / math.tan(math.radians(hfov) / 2)
+    return f * Xc[0] / Xc[2] + W / 2, f * Xc[1] / Xc[2] + H / 2
+
+
+@pytest.mark.parametrize("camera_rate", [0.0, 0.5, -0.4])
+def test_latency_compensation_uses_world_bearing_not_the_cameras_own_motion(camera_rate):
+    """Safety finding (a): the presenter walks round the camera at 0.2 rad/s while the camera pans at
+    its own rate. The law's presenter rate (its feed-forward) is the presenter's 0.2 rad/s whatever the
+    camera does; the track's image velocity (here deliberately wrong) is not used; the predicted point
+    is where the presenter is at ``now`` in the camera as it is at ``now``."""
+    _, _, T0 = _home_camera()
+    c = T0[:3, 3]
+    d0 = T0[:3, 2] * np.array([1.0, 1.0, 0.0])
+    d0 /= np.linalg.norm(d0)
+    w_presenter = 0.2
+
+    def presenter(t):
+        a = w_presenter * t
+        return c + 3.5 * (_yawed(np.eye(4), a)[:3, :3] @ d0) + np.array([0.0, 0.0, -0.3])
+
     law = F.FramingLaw()
-    tr = _track(0.5, 0.5, vx=64.0, vy=-48.0, stamp=10.0)  # 0.1 image width and height per s
-    assert law.predict_point(tr, 10.2) == pytest.approx((0.52, 0.48))
-    assert law.predict_point(tr, 9.0) == pytest.approx((0.5, 0.5))  # never backwards
-    assert law.predict_point(tr, 15.0) == pytest.approx((0.53, 0.47))  # capped at 0.3 s
+    law.set_scene(F.SceneFraming(roi=(0.0, 0.0, 1.0, 1.0), target_height=0.2))  # never leaves: ff only
+    for k in range(40):  # 1.6 s of 25 Hz tracks
+        t = k * 0.04
+        Tk = _yawed(T0, camera_rate * t)
+        x, y = _pixel(Tk, presenter(t))
+        tr = F.TrackSample(x=x, y=y, h=80.0, vx=-500.0, vy=300.0, stamp=t, width=W, height=H)
+        law.update(tr, Tk, t, 40.0, frame_camera=(Tk, 40.0))
+    assert law.bearing.rate[0] == pytest.approx(w_presenter, abs=0.01)
+    assert abs(law.bearing.rate[1]) < 0.01
+    # 80 ms after the last frame, the camera has turned on by its own rate
+    t_now = 39 * 0.04 + 0.08
+    T_now = _yawed(T0, camera_rate * t_now)
+    u, v = law.predict_point(tr, t_now, T_now, 40.0)
+    x, y = _pixel(T_now, presenter(t_now))
+    assert (u, v) == pytest.approx((x / W, y / H), abs=0.003)
+    # never extrapolated backwards, nor further than max_extrapolation_s
+    assert law.predict_point(tr, 0.0, T_now, 40.0) == pytest.approx(
+        law.predict_point(tr, 39 * 0.04, T_now, 40.0))
+    far = law.predict_point(tr, 100.0, T_now, 40.0)
+    assert far == pytest.approx(law.predict_point(tr, 39 * 0.04 + law.p.max_extrapolation_s, T_now, 40.0))
+
+
+def test_feed_forward_does_not_feed_back_on_the_cameras_own_rotation():
+    """A presenter standing still while the camera turns (e.g. after a look-at) gives no
+    presenter rate: the commanded pan is only the proportional term towards the ROI."""
+    _, _, T0 = _home_camera()
+    P = _presenter_at_image_point("RX160L", 0.5, 0.45)
+    law = F.FramingLaw()
+    law.set_scene(F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2))
+    for k in range(25):
+        t = k * 0.04
+        Tk = _yawed(T0, 0.6 * t)  # the camera pans left at 0.6 rad/s
+        x, y = _pixel(Tk, P)
+        out = law.update(F.TrackSample(x=x, y=y, h=80.0, vx=0.0, vy=0.0, stamp=t, width=W, height=H),
+                         Tk, t, 40.0, frame_camera=(Tk, 40.0))
+    assert abs(law.bearing.rate[0]) < 0.01 and abs(law.bearing.rate[1]) < 0.01
+    assert out.axes.pan <= 0.0  # the presenter drifted right in the image: turn right, never on to the left
 
 
 # --------------------------------------------------------------------------- hold-angle mode
@@ -277,9 +339,10 @@ def test_rx160l_pan_and_tilt_come_from_the_head():
 
 def test_mapper_caps_joint_speeds_for_the_estop_budget():
     m, base_T, _ = _home_camera("RX90")
-    mapper = F.MotionMapper(m, base_T, speed_fraction=0.27)
+    mapper = F.MotionMapper(m, base_T)
     dq, scale = mapper.joint_velocity(m.home_q, F.AxisSpeeds(x=3.0, pan=5.0))
-    assert np.all(np.abs(dq) <= 0.27 * m.max_speed + 1e-12) and scale < 1.0
+    assert np.all(np.abs(dq) <= mapper.speed_cap + 1e-12) and scale < 1.0
+    assert np.max(np.abs(dq) / mapper.speed_cap) == pytest.approx(1.0)  # the cap, not less
 
 
 # ------------------------------------------------------------------------ walking presenter
@@ -297,4 +360,4 @@ def test_walking_presenter_stays_in_the_left_third(name):
     loop = Loop(name, scene, presenter, noise_px=1.0).run(12.0)
     held = [ins for t, u, v, ins in loop.frames if t > 2.0]
     assert np.mean(held) >= 0.95
-    assert max(np.max(np.abs(dq) / loop.m.max_speed) for *_, dq, _ in loop.cycles) <= 0.27 + 1e-9
+    assert max(np.max(np.abs(dq) / loop.mapper.speed_cap) for *_, dq, _ in loop.cycles) <= 1.0 + 1e-9

@@ -28,7 +28,7 @@ def test_watchdog_decelerates_holds_and_resumes():
     tr = JointTrajectory(m)
     tr.reset(m.home_q)
     sup = S.Supervisor()
-    dq_auto = S.AUTO_SPEED_FRACTION * m.max_speed * np.array([0.5, 0.2, -0.3, 0.4, 0.8, -0.6])
+    dq_auto = S.estop_speed_cap(m) * np.array([0.5, 0.2, -0.3, 0.4, 0.8, -0.6])
     now, events = 0.0, []
     # 2 s of tracks at 25 Hz: automatic motion
     for k in range(500):
@@ -80,17 +80,19 @@ def test_watchdog_holds_at_once_when_the_tracker_reports_lost():
     assert sup.decide(1.06).motion == "stop"
 
 
-def test_estop_latches_and_brakes_to_standstill_within_100_ms():
-    m = K.model("RX90")
-    tr = JointTrajectory(m)
+@pytest.mark.parametrize("name", ["RX90", "RX160L"])
+def test_estop_latches_and_brakes_to_standstill_within_100_ms(name):
+    m = K.model(name)
+    cap = S.estop_speed_cap(m)
+    tr = JointTrajectory(m, speed_cap=cap)
     tr.reset(m.home_q)
     sup = S.Supervisor()
-    dq_auto = S.AUTO_SPEED_FRACTION * m.max_speed * np.array([1, -1, -1, -1, -1, 1])  # away from the limits
-    for k in range(150):  # reach the automatic speed cap on every joint
+    dq_auto = m.max_speed * np.array([1, -1, -1, -1, -1, 1])  # full speed asked, away from the limits
+    for k in range(150):  # reach the speed cap on every joint
         sup.on_track(k * DT, True)
         _cycle(sup, tr, k * DT, dq_auto)
-    np.testing.assert_allclose(np.abs(tr.dq), S.AUTO_SPEED_FRACTION * m.max_speed, rtol=1e-3)
-    t0 = 150 * DT
+    np.testing.assert_allclose(np.abs(tr.dq), cap, rtol=1e-3)
+    t0 = 150 * DT  # the e-stop arrives now: the brake acts from this cycle's setpoint on
     sup.on_control(t0, "estop", reason="operator")
     stopped_at = None
     for k in range(150, 250):
@@ -100,8 +102,8 @@ def test_estop_latches_and_brakes_to_standstill_within_100_ms():
         assert d.motion == "brake" and d.phase == "estop"
         assert np.all(np.abs(sp.ddq) <= m.max_accel)
         if stopped_at is None and np.all(sp.dq == 0.0):
-            stopped_at = now
-    assert stopped_at is not None and stopped_at - t0 <= 0.1 + 1e-9
+            stopped_at = now + DT  # the setpoint of the cycle at ``now`` holds at now + 4 ms
+    assert stopped_at is not None and stopped_at - t0 <= S.ESTOP_STOP_S + 1e-9
     # resume and jog do not clear the latch; only reset does
     sup.on_control(0.0, "resume")
     sup.on_control(2.0, "jog", jog={"pan": 0.5})
@@ -201,3 +203,64 @@ def test_guard_refuses_bad_configuration():
         S.MotionGuard(m, base_T, keepout_radius_m=-1)
     with pytest.raises(S.SafetyError, match="empty"):
         S.MotionGuard(m, base_T, workspace_min=(0, 0, 0), workspace_max=(0, 1, 1))
+
+
+def test_speed_cap_is_derived_from_the_models_accelerations():
+    """Safety finding (b): v ≤ a_brake · (100 ms − one cycle), per joint, from the model — not a constant."""
+    from dataclasses import replace
+
+    from services.robot_controller.framing import MotionMapper
+    from services.robot_controller.trajectory import BRAKE_ACCEL_FRACTION
+
+    for name in ("RX160L", "RX90"):
+        m = K.model(name)
+        cap = S.estop_speed_cap(m)
+        np.testing.assert_allclose(cap, BRAKE_ACCEL_FRACTION * m.max_accel * (S.ESTOP_STOP_S - DT))
+        assert np.all(cap / (BRAKE_ACCEL_FRACTION * m.max_accel) + DT <= S.ESTOP_STOP_S + 1e-12)
+        slow = replace(m, max_accel=m.max_accel * 0.5)  # a weaker brake: half the cap
+        np.testing.assert_allclose(S.estop_speed_cap(slow), cap * 0.5)
+        strong = replace(m, max_accel=m.max_accel * 100)  # never above the joint's own max speed
+        np.testing.assert_allclose(S.estop_speed_cap(strong), m.max_speed)
+        base_T = K.base_transform((0.0, -3.0, 0.0), 90.0)
+        np.testing.assert_allclose(MotionMapper(m, base_T).speed_cap, cap)
+        np.testing.assert_allclose(MotionMapper(m, base_T, speed_fraction=0.5).speed_cap, 0.5 * cap)
+    with pytest.raises(S.SafetyError, match="reaction_s"):
+        S.estop_speed_cap(K.model("RX90"), stop_s=0.004)
+
+
+@pytest.mark.parametrize("name,seed", [("RX160L", 0), ("RX90", 1)])
+def test_every_automatic_interface_stays_under_the_cap_and_the_brake_stops_in_100_ms(name, seed):
+    """Velocity targets beyond the max speed, the limit brake zone (position interface), position
+    moves across the range and the watchdog stop: |q̇| ≤ cap on every cycle, and from any state
+    reached that way the e-stop brake stands still within 100 ms."""
+    m = K.model(name)
+    cap = S.estop_speed_cap(m)
+    rng = np.random.default_rng(seed)
+    tr = JointTrajectory(m, speed_cap=cap)
+    tr.reset(m.home_q)
+    worst = 0.0
+    states = []
+    for phase in range(12):
+        kind = phase % 4
+        target = rng.uniform(-2, 2, m.dof) * m.max_speed if kind < 2 else rng.uniform(m.lower, m.upper)
+        for _ in range(int(rng.integers(50, 400))):
+            if kind < 2:
+                sp = tr.step_velocity(target)  # runs into the limits: the brake zone acts
+            elif kind == 2:
+                sp = tr.step_position(target)
+            else:
+                sp = tr.step_stop()
+            worst = max(worst, float(np.max(np.abs(sp.dq) / cap)))
+            assert np.all(sp.q <= m.upper + 1e-12) and np.all(sp.q >= m.lower - 1e-12)
+            states.append((sp.q, sp.dq, sp.ddq))
+    assert worst <= 1.0 + 1e-9
+    assert worst > 0.99  # the cap was reached, so it was really tested
+    for i in rng.choice(len(states), 40, replace=False):
+        q, dq, ddq = states[i]
+        br = JointTrajectory(m, speed_cap=cap)
+        br.reset(q, dq, ddq)
+        n = 0
+        while not np.all(br.dq == 0.0):
+            br.step_brake()
+            n += 1
+        assert (n + 1) * DT <= S.ESTOP_STOP_S + 1e-9  # + the cycle until the brake acts

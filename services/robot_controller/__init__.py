@@ -18,10 +18,10 @@ Usage sketch of one 4 ms cycle (the service wraps this with Zenoh I/O)::
     m = K.model("RX160L")
     base_T = K.base_transform((-1.0, -3.6, 0.0), 90.0)          # studio.yaml robots[].base
     law, zf = framing.FramingLaw(), framing.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0))
-    mapper = framing.MotionMapper(m, base_T, speed_fraction=safety.AUTO_SPEED_FRACTION)
+    mapper = framing.MotionMapper(m, base_T)                     # joints ≤ safety.estop_speed_cap(m)
     guard = safety.MotionGuard(m, base_T, keepout_radius_m=1.0)
     sup = safety.Supervisor()
-    traj = trajectory.JointTrajectory(m)                          # ruckig, dt = 0.004
+    traj = trajectory.JointTrajectory(m, speed_cap=mapper.speed_cap)  # ruckig, dt = 0.004
     traj.reset(q_measured)                                        # from RobotState
     law.set_scene(framing.SceneFraming.from_msg(active_scene.cameras["cam1"]))
     z_ref = (base_T @ K.fk(m, traj.q)["flange"])[2, 3]           # pivot height to hold
@@ -37,8 +37,8 @@ Usage sketch of one 4 ms cycle (the service wraps this with Zenoh I/O)::
         sp = traj.step_stop()                                     # watchdog hold / jog expired
     else:
         if d.motion == "auto":
-            # camera rates at the track's frame time (keep a short history of mapper.camera_rates(q, dq))
-            out = law.update(last, T_cam, now, hfov_now, presenter_world, rates_at_frame)
+            # (pose, hfov) of the camera at the track's frame time (keep a short history of T_cam)
+            out = law.update(last, T_cam, now, hfov_now, presenter_world, camera_at_frame)
             axes = out.axes
         else:                                                     # jog: fractions of the axis maxima
             p = law.p

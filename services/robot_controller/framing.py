@@ -8,21 +8,27 @@ calculated distance"), in normal mode (X/Y linear and pan/tilt together) or hold
 pan/tilt only; phase 2 linear X/Y to hold a predefined camera viewing angle). The paper gives no
 equations; what follows is ours and is written by hand because no library does it.
 
-Per image axis, with the reference point p = (x/W, y/H) extrapolated to ``now`` (latency
-compensation, issue 6 §1: p += v·(now − stamp), at most ``max_extrapolation_s``):
+Latency compensation (issue 6 §1) in the world, not in the image: each track's reference point is
+turned into a world bearing (azimuth about +z, elevation) with the camera pose *at the track's frame
+time* (the controller keeps the pose of every 4 ms cycle), and an alpha-beta filter
+(:class:`BearingEstimator`) gives the presenter's own angular rate ω. The reference point p at
+``now`` is that bearing extrapolated by ω·(now − stamp) (at most ``max_extrapolation_s``) and
+projected through the camera as it is *now*, so the camera's own motion since the frame is
+compensated exactly. Departure from the brief: the Kalman image velocity (Track2D vx, vy) is not
+used — it contains the camera's own rotation (fed forward, that fed back on the camera's motion:
+the safety review measured up to 143 °/s commanded) and the person tracker's Brownian model
+publishes 0. Per image axis:
 
     e      = signed distance from p to the (hysteresis-shrunk) ROI along that axis, as an angle
              (normalized distance × 2 tan(fov/2), so the loop gain does not change with zoom)
-    pan    = clip(ω_ff − pan_gain · e_x,  ±|balance_pan|/100 · pan_max)
-    tilt   = clip(ω_ff − tilt_gain · e_y, ±|balance_tilt|/100 · tilt_max)
+    pan    = clip(ω_az − pan_gain · e_x,  ±|balance_pan|/100 · pan_max)
+    tilt   = clip(ω_el − tilt_gain · e_y, ±|balance_tilt|/100 · tilt_max)
     truck  = clip(truck_gain · e_x, X/Y balance caps)          (normal mode)
 
 i.e. proportional to the distance from the ROI and limited by the scene's balance speed, as the
-paper asks. ω_ff (optional) is the presenter's angular rate (the track's image velocity plus the
-camera's own rate): a feed-forward that removes the lag of a purely proportional law when the
-presenter walks; it acts only while the axis is moving. The image velocity used for the
-extrapolation and the presenter's rate are low-passed once per track (``rate_tau_s``), so tracker
-noise neither triggers motion nor keeps it going.
+paper asks; the feed-forward ω (the presenter's world rate, independent of the camera's motion)
+removes the lag of a purely proportional law when the presenter walks; it acts only while the axis
+is moving, so tracker noise neither triggers motion nor keeps it going.
 
 Deadband with hysteresis (no hunting): an idle axis starts only when p leaves the ROI (or the
 presenter's image motion would take it out within ``lookahead_s``); a moving axis aims at the ROI
@@ -70,7 +76,7 @@ import numpy as np
 
 from robot_sim import kinematics as K
 
-from .safety import AUTO_SPEED_FRACTION
+from .safety import estop_speed_cap
 
 __all__ = [
     "FramingError", "TrackSample", "SceneFraming", "FramingParams", "AxisSpeeds", "FramingOutput",
@@ -146,17 +152,19 @@ class FramingParams:
     y_max_mps: float = 0.5
     pan_max_rad_s: float = math.radians(60.0)
     tilt_max_rad_s: float = math.radians(40.0)
-    pan_gain: float = 3.0  # 1/s: pan rate per radian of angular distance to the ROI
-    tilt_gain: float = 3.0  # 1/s
+    pan_gain: float = 4.0  # 1/s: pan rate per radian of angular distance to the ROI
+    tilt_gain: float = 4.0  # 1/s
     truck_gain: float = 1.0  # m/s per radian of angular distance to the ROI (normal mode)
-    hysteresis: float = 0.3  # a moving axis aims this far inside the ROI (fraction of its half-size) …
+    hysteresis: float = 0.6  # a moving axis aims this far inside the ROI (fraction of its half-size) …
     stop_fraction: float = 0.8  # … and stops once it is this fraction of that margin inside
-    feed_forward_gain: float = 0.8  # × the presenter's angular rate fed forward (< 1: the rate estimate lags)
+    feed_forward_gain: float = 1.0  # × the presenter's (world) angular rate fed forward while an axis moves
     max_extrapolation_s: float = 0.3  # latency compensation never extrapolates further
     lookahead_s: float = 0.3  # an idle axis starts when the presenter would leave the ROI within this …
     lookahead_rate_min: float = 0.12  # … faster than this (normalized units/s, well above the rate noise)
     rate_min: float = 0.03  # normalized image units/s: slower presenter motion counts as standing
-    rate_tau_s: float = 0.15  # smoothing of the presenter's angular rate estimate
+    bearing_alpha: float = 0.75  # alpha-beta filter of the presenter's world bearing (BearingEstimator):
+    bearing_beta: float = 0.25  # critically damped, α = 1 − θ², β = (1 − θ)² with θ = 0.5
+    bearing_reset_s: float = 0.3  # a track gap longer than this restarts the bearing filter
     angle_start_deg: float = 2.0  # hold-angle phase 2 starts beyond this viewing-angle error
     angle_stop_deg: float = 0.5  # ... and ends within this one
     angle_saturation_deg: float = 10.0  # viewing-angle error at which phase 2 trucks at full balance speed
@@ -224,6 +232,80 @@ class _AxisDeadband:
         return True, p - min(max(p, lo + margin), hi - margin)
 
 
+def pixel_direction(x: float, y: float, width: int, height: int, hfov_deg: float,
+                    T_world_cam: np.ndarray) -> np.ndarray:
+    """Unit world direction of the ray through pixel (x, y) of a pinhole camera (fx = fy, centred)."""
+    f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+    d = np.asarray(T_world_cam, float)[:3, :3] @ np.array([(x - width / 2.0) / f, (y - height / 2.0) / f, 1.0])
+    return d / np.linalg.norm(d)
+
+
+def bearing(d: np.ndarray) -> tuple[float, float]:
+    """(azimuth about world +z, counter-clockwise from +X; elevation above the floor plane), radians."""
+    return math.atan2(float(d[1]), float(d[0])), math.atan2(float(d[2]), math.hypot(float(d[0]), float(d[1])))
+
+
+def direction(az: float, el: float) -> np.ndarray:
+    return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+
+
+def project_direction(d: np.ndarray, T_world_cam: np.ndarray, hfov_deg: float,
+                      aspect: float) -> tuple[float, float] | None:
+    """Normalized image point (x/W, y/H) of world direction ``d`` seen by the camera; None behind it."""
+    c = np.asarray(T_world_cam, float)[:3, :3].T @ np.asarray(d, float)
+    if c[2] <= 1e-6:
+        return None
+    t = math.tan(math.radians(hfov_deg) / 2.0)  # (W/2)/f
+    return 0.5 + c[0] / c[2] / (2.0 * t), 0.5 + c[1] / c[2] / (2.0 * t * aspect)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class BearingEstimator:
+    """The presenter's world bearing (azimuth, elevation) and its rate, from tracks (alpha-beta filter).
+
+    Each track's reference point is turned into a world ray with the camera pose *at the track's
+    frame time*, so the camera's own pan and tilt never show up as presenter motion (a feed-forward
+    from raw image velocities would feed back on the camera's own rotation). Alpha-beta
+    (g-h) filter per angle, a constant-rate model: predict, then correct by α·r and β·r/Δt.
+    A gap longer than ``reset_gap_s`` (tracker lost, watchdog) restarts it with a zero rate.
+    """
+
+    def __init__(self, alpha: float = 0.75, beta: float = 0.25, reset_gap_s: float = 0.3):
+        if not (0.0 < alpha <= 1.0 and 0.0 <= beta < 2.0):
+            raise FramingError(f"bearing filter alpha {alpha}, beta {beta}: need 0 < alpha <= 1, 0 <= beta < 2")
+        self.alpha, self.beta, self.reset_gap_s = alpha, beta, reset_gap_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.stamp: float | None = None
+        self.angle = (0.0, 0.0)
+        self.rate = (0.0, 0.0)
+
+    def update(self, az: float, el: float, stamp: float) -> None:
+        if self.stamp is None or stamp - self.stamp > self.reset_gap_s or stamp < self.stamp:
+            self.stamp, self.angle, self.rate = stamp, (az, el), (0.0, 0.0)
+            return
+        dt = stamp - self.stamp
+        if dt <= 0.0:  # a second track of the same frame: take its position, keep the rate
+            self.angle = (az, el)
+            return
+        out_a, out_w = [], []
+        for a, w, z in zip(self.angle, self.rate, (az, el)):
+            pred = a + w * dt
+            r = _wrap(z - pred)
+            out_a.append(_wrap(pred + self.alpha * r))
+            out_w.append(w + self.beta * r / dt)
+        self.angle, self.rate, self.stamp = (out_a[0], out_a[1]), (out_w[0], out_w[1]), stamp
+
+    def predict(self, t: float) -> tuple[float, float]:
+        assert self.stamp is not None
+        lag = t - self.stamp
+        return _wrap(self.angle[0] + self.rate[0] * lag), self.angle[1] + self.rate[1] * lag
+
+
 class FramingLaw:
     """Stateful framing law of one robot camera (hysteresis and hold-angle phase live here).
 
@@ -237,42 +319,35 @@ class FramingLaw:
         self._h = _AxisDeadband()
         self._v = _AxisDeadband()
         self._restoring = False
-        self._w: tuple[float, float] = (0.0, 0.0)  # smoothed presenter angular rate (pan, tilt), rad/s
-        self._vimg: tuple[float, float] = (0.0, 0.0)  # smoothed image velocity, px/s
-        self._rate_stamp: float | None = None
-        self._tan_h = math.tan(math.radians(40.0) / 2.0)
+        self.bearing = BearingEstimator(params.bearing_alpha, params.bearing_beta, params.bearing_reset_s)
+        self._seen: tuple[float, float, float] | None = None  # (stamp, x, y) of the last track observed
 
     def set_scene(self, scene: SceneFraming) -> None:
         """A new scene is on air: its ROI, balance and mode apply from the next update."""
         self.scene = scene
         self._h, self._v = _AxisDeadband(), _AxisDeadband()
         self._restoring = False
-        self._w, self._vimg, self._rate_stamp = (0.0, 0.0), (0.0, 0.0), None
 
-    def predict_point(self, track: TrackSample, now: float,
-                      velocity: tuple[float, float] | None = None) -> tuple[float, float]:
-        """Reference point extrapolated from the frame time to ``now`` (normalized), with the image
-        ``velocity`` (px/s; default the track's own)."""
-        vx, vy = (track.vx, track.vy) if velocity is None else velocity
-        lag = min(max(now - track.stamp, 0.0), self.p.max_extrapolation_s)
-        return (track.x + vx * lag) / track.width, (track.y + vy * lag) / track.height
-
-    def _smooth(self, track: TrackSample, camera_rates: tuple[float, float] | None) -> None:
-        """Once per new track: low-pass (time constant ``rate_tau_s``) the image velocity and the
-        presenter's angular rate, so neither extrapolation nor the start/stop decisions follow the
-        frame-to-frame noise of a velocity estimate."""
-        if track.stamp == self._rate_stamp:
+    def observe(self, track: TrackSample, frame_camera: tuple[np.ndarray, float]) -> None:
+        """Feed a track (once per frame; repeats are ignored) with the camera (pose, hfov) of its frame."""
+        if (track.stamp, track.x, track.y) == self._seen:
             return
-        tan_h = self._tan_h
-        # the presenter's own angular rate (pan CCW, tilt up positive) = his image rate + the camera's
-        # rate; unknown camera motion: the image rate alone (exact while the camera stands)
-        cam = camera_rates if camera_rates is not None else (0.0, 0.0)
-        w = (cam[0] - 2.0 * tan_h * track.vx / track.width, cam[1] - 2.0 * tan_h * track.vy / track.width)
-        a = 1.0 if self._rate_stamp is None else 1.0 - math.exp(
-            -max(track.stamp - self._rate_stamp, 0.0) / self.p.rate_tau_s)
-        self._w = (self._w[0] + a * (w[0] - self._w[0]), self._w[1] + a * (w[1] - self._w[1]))
-        self._vimg = (self._vimg[0] + a * (track.vx - self._vimg[0]), self._vimg[1] + a * (track.vy - self._vimg[1]))
-        self._rate_stamp = track.stamp
+        self._seen = (track.stamp, track.x, track.y)
+        T, hfov = frame_camera
+        self.bearing.update(*bearing(pixel_direction(track.x, track.y, track.width, track.height, hfov, T)),
+                            track.stamp)
+
+    def predict_point(self, track: TrackSample, now: float, T_world_cam: np.ndarray,
+                      hfov_deg: float) -> tuple[float, float]:
+        """Reference point at ``now`` in the camera as it is now (normalized): the presenter's bearing
+        extrapolated from the frame time (at most ``max_extrapolation_s``, never backwards), projected
+        through the current camera pose, so the camera's own motion since the frame is compensated."""
+        if self.bearing.stamp is None:
+            return track.x / track.width, track.y / track.height
+        lag = min(max(now - self.bearing.stamp, 0.0), self.p.max_extrapolation_s)
+        uv = project_direction(direction(*self.bearing.predict(self.bearing.stamp + lag)), T_world_cam,
+                               hfov_deg, track.height / track.width)
+        return uv if uv is not None else (track.x / track.width, track.y / track.height)
 
     def _truck_cap(self, right_floor: np.ndarray, scene: SceneFraming) -> float:
         """Fastest sideways pivot speed (m/s along the camera's floor-projected right axis) whose world
@@ -292,15 +367,14 @@ class FramingLaw:
 
     def update(self, track: TrackSample | None, T_world_cam: np.ndarray, now: float, hfov_deg: float,
                presenter_world: np.ndarray | None = None,
-               camera_rates: tuple[float, float] | None = None) -> FramingOutput:
+               frame_camera: tuple[np.ndarray, float] | None = None) -> FramingOutput:
         """Axis speeds for this cycle.
 
         ``T_world_cam``: the camera's ``camera_optical`` pose in the world now; ``hfov_deg`` its zoom.
         ``presenter_world``: the overhead tracker's 3D position (optional; hold-angle mode uses its
-        distance). ``camera_rates``: the camera's (pan, tilt) rates, rad/s (see
-        :meth:`MotionMapper.camera_rates`) at the track's frame time (the image velocity was measured
-        while the camera moved at those rates); with the track's image velocity they give the
-        presenter's angular rate, fed forward while an axis is moving. None: no feed-forward.
+        distance). ``frame_camera``: (pose, hfov) of the camera at the track's frame time, which
+        turns the track into a world bearing (see :class:`BearingEstimator`); None: the camera as it
+        is now (exact while it stands).
         """
         if self.scene is None:
             raise FramingError("no scene set: call set_scene() before update()")
@@ -311,17 +385,17 @@ class FramingLaw:
         if not 0.0 < hfov_deg < 170.0:
             raise FramingError(f"hfov_deg {hfov_deg}: need 0 < hfov < 170")
         s, p = self.scene, self.p
-        tan_h = self._tan_h = math.tan(math.radians(hfov_deg) / 2.0)
+        tan_h = math.tan(math.radians(hfov_deg) / 2.0)
         aspect = track.height / track.width
-        self._smooth(track, camera_rates)
-        w_pan, w_tilt = self._w
-        u, v = self.predict_point(track, now, self._vimg)
+        self.observe(track, frame_camera if frame_camera is not None else (T_world_cam, hfov_deg))
+        w_pan, w_tilt = self.bearing.rate  # the presenter's own angular rates (world), rad/s
+        u, v = self.predict_point(track, now, T_world_cam, hfov_deg)
         x0, y0, x1, y1 = s.roi
         outer_x = u - min(max(u, x0), x1)
         outer_y = v - min(max(v, y0), y1)
         inside = outer_x == 0.0 and outer_y == 0.0
         framing_error = math.hypot(outer_x, outer_y * track.height / track.width)
-        rate_x = -w_pan / (2.0 * tan_h)  # as normalized image rates (x right, y down)
+        rate_x = -w_pan / (2.0 * tan_h)  # the presenter's rates as normalized image rates (x right, y down)
         rate_y = -w_tilt / (2.0 * tan_h * aspect)
         mx, ex = self._h.error(u, x0, x1, p.hysteresis, p.stop_fraction, rate_x, p.lookahead_s, p.lookahead_rate_min, p.rate_min)
         my, ey = self._v.error(v, y0, y1, p.hysteresis, p.stop_fraction, rate_y, p.lookahead_s, p.lookahead_rate_min, p.rate_min)
@@ -336,8 +410,7 @@ class FramingLaw:
         right = right / nr if nr > 1e-9 else np.zeros(3)
         pan_cap = abs(s.balance["pan"]) / 100.0 * p.pan_max_rad_s
         tilt_cap = abs(s.balance["tilt"]) / 100.0 * p.tilt_max_rad_s
-        k = p.feed_forward_gain if camera_rates is not None else 0.0
-        ff_pan, ff_tilt = k * w_pan, k * w_tilt
+        ff_pan, ff_tilt = p.feed_forward_gain * w_pan, p.feed_forward_gain * w_tilt
         pan = float(np.clip(ff_pan - p.pan_gain * ang_x, -pan_cap, pan_cap)) if mx else 0.0  # right of ROI → turn right
         tilt = float(np.clip(ff_tilt - p.tilt_gain * ang_y, -tilt_cap, tilt_cap)) if my else 0.0  # below → tilt down
 
@@ -436,12 +509,12 @@ class MotionMapper:
     """Axis speeds → joint velocities of one robot, through the pivot frame's Jacobian.
 
     Holds the pivot height at ``z_ref`` and the horizon level (small proportional corrections),
-    caps every joint at ``speed_fraction`` of its maximum (so an e-stop brake at max acceleration
-    ends within 100 ms; see safety.py). Accelerations and jerks are left to trajectory.py.
+    caps every joint at ``speed_fraction`` × :func:`safety.estop_speed_cap` (the speed from which
+    the e-stop brake stops within 100 ms). Accelerations and jerks are left to trajectory.py.
     """
 
     def __init__(self, robot: K.RobotModel, base_T: np.ndarray, *, pivot: str = "flange",
-                 joint_weights: np.ndarray | None = None, speed_fraction: float = AUTO_SPEED_FRACTION,
+                 joint_weights: np.ndarray | None = None, speed_fraction: float = 1.0,
                  height_gain: float = 2.0, roll_gain: float = 2.0):
         self.m = robot
         self.base_T = np.asarray(base_T, float)
@@ -455,7 +528,8 @@ class MotionMapper:
             raise FramingError(f"speed_fraction {speed_fraction}: need 0 < fraction <= 1")
         self.speed_fraction, self.height_gain, self.roll_gain = speed_fraction, height_gain, roll_gain
         # same accelerations, capped speeds: the DLS scaling then keeps every joint under the cap
-        self._capped = replace(robot, max_speed=robot.max_speed * speed_fraction)
+        self.speed_cap = estop_speed_cap(robot) * speed_fraction
+        self._capped = replace(robot, max_speed=self.speed_cap)
 
     def twist(self, q: np.ndarray, axes: AxisSpeeds, z_ref: float | None) -> np.ndarray:
         """The pivot twist [v; ω] in the robot base frame for these axis speeds."""

@@ -7,11 +7,13 @@ machines and geometry: time is an argument, nothing here reads a clock or does I
   default 300 ms, of now) with status "tracking"; otherwise the controller decelerates to
   standstill within the joint limits (trajectory.step_stop) and holds; it resumes by itself when
   tracking returns.
-- :class:`EStopLatch` — an e-stop latches until an explicit reset. The controller then brakes at max
-  acceleration with the jerk limit waived (trajectory.step_brake). Automatic and jog joint speeds
-  are capped at ``AUTO_SPEED_FRACTION`` = 0.27 of the maximum; with a_max = 3 · v_max/s
-  (robot_sim.kinematics.ACCEL_PER_SPEED), braked at 95 % of it, standstill comes within
-  0.27 / (3 · 0.95) s = 95 ms, inside the 100 ms the issue asks.
+- :class:`EStopLatch` — an e-stop latches until an explicit reset. The controller then brakes at
+  ``trajectory.BRAKE_ACCEL_FRACTION`` (95 %) of each joint's max acceleration with the jerk limit
+  waived (trajectory.step_brake). To stop within ``ESTOP_STOP_S`` = 100 ms (issue 6 §2) the brake
+  must start from a speed v ≤ a_brake · (100 ms − one 4 ms cycle until the brake acts), so every
+  automatic motion (framing, look-at, jog, watchdog stop) is capped per joint at
+  :func:`estop_speed_cap` — derived from the robot model's accelerations, not a fixed fraction
+  (with the models' a_max = 3 · v_max/s that is 0.274 · v_max).
 - :class:`ManualJog` — operator override: each jog command (axis → fraction −1..1 of the axis
   maximum) is valid for ``timeout_s`` (300 ms), so a lost connection stops the robot.
 - :class:`Supervisor` — combines the above with the auto/manual mode into one decision per cycle.
@@ -32,12 +34,29 @@ import numpy as np
 
 from robot_sim import kinematics as K
 
+from .trajectory import BRAKE_ACCEL_FRACTION, CYCLE_S
+
 __all__ = [
-    "SafetyError", "AUTO_SPEED_FRACTION", "Watchdog", "EStopLatch", "ManualJog", "JOG_AXES",
+    "SafetyError", "ESTOP_STOP_S", "estop_speed_cap", "Watchdog", "EStopLatch", "ManualJog", "JOG_AXES",
     "Decision", "Supervisor", "MotionGuard", "GuardResult", "link_points",
 ]
 
-AUTO_SPEED_FRACTION = 0.27  # × joint max speed, so that the e-stop brake ends within 100 ms
+ESTOP_STOP_S = 0.1  # issue 6 §2: an e-stop stops the robot within 100 ms
+
+
+def estop_speed_cap(m: K.RobotModel, stop_s: float = ESTOP_STOP_S,
+                    brake_accel_fraction: float = BRAKE_ACCEL_FRACTION, reaction_s: float = CYCLE_S) -> np.ndarray:
+    """Per-joint speed cap (rad/s) from which the e-stop brake reaches standstill within ``stop_s``.
+
+    The brake (trajectory.step_brake) decelerates at ``brake_accel_fraction`` · max_accel and acts
+    from the cycle after the e-stop arrives (``reaction_s``): v ≤ a_brake · (stop_s − reaction_s).
+    """
+    if not 0.0 < reaction_s < stop_s:
+        raise SafetyError(f"e-stop budget: need 0 < reaction_s ({reaction_s}) < stop_s ({stop_s})")
+    if not 0.0 < brake_accel_fraction <= 1.0:
+        raise SafetyError(f"brake_accel_fraction {brake_accel_fraction}: need 0 < fraction <= 1")
+    return np.minimum(brake_accel_fraction * m.max_accel * (stop_s - reaction_s), m.max_speed)
+
 JOG_AXES = ("x", "y", "pan", "tilt", "zoom", "focus")
 
 

@@ -19,7 +19,15 @@ their frame's sim time, so latency compensation and the watchdog compare like wi
   frame k (at most ``track_wait_s`` of wall time, so a dead tracker cannot stall the studio — the
   watchdog then holds the robot), runs the ten 4 ms cycles of the next frame interval and sends
   them as one ``RobotCommand.q_seq`` that the simulator applies one per tick; then it acknowledges
-  frame k. The cycle code is the same in both modes.
+  frame k. The cycle code is the same in both modes. While e-stopped (or holding) it keeps doing
+  so — the brake's setpoints, then the same joints every tick — so a lockstep studio keeps running
+  and the robot's state stream shows it standing (tests/test_controller_service.py).
+
+Speeds. Every motion but the e-stop brake — framing, jog, the watchdog's stop and the handover's
+``look_at`` — runs under ``safety.estop_speed_cap`` per joint (from the model's accelerations: the
+brake then stops within 100 ms). ``look_at`` turns the camera with the framing law's pan/tilt axes,
+proportional to the angle still to turn and limited by the active scene's balance speeds, instead
+of a full-speed joint move.
 
 Departure from the paper: the paper requests tracker data every 100 ms; here every track is used
 as it arrives (25 Hz), which is what brings the reaction delay under the issue's 80 ms.
@@ -62,12 +70,17 @@ class ControllerParams(BaseModel):
     track_wait_s: float = Field(1.0, gt=0, le=10)
     look_at_timeout_s: float = Field(5.0, gt=0, le=30)
     freed: bool = True
-    speed_fraction: float = Field(safety.AUTO_SPEED_FRACTION, gt=0, le=1)
+    # × safety.estop_speed_cap (the joint speed from which the e-stop brake stops within 100 ms)
+    speed_fraction: float = Field(1.0, gt=0, le=1)
+    # × the model's max jerk for every profile but the e-stop brake: smoother camera moves, and a
+    # jerk-limited servo (the simulator's, a real drive's) has headroom to follow the setpoints
+    jerk_fraction: float = Field(0.4, gt=0, le=1)
+    look_at_gain: float = Field(3.0, gt=0, le=20)  # 1/s: look-at pan/tilt rate per radian still to turn
+    look_at_done_deg: float = Field(0.5, gt=0, le=10)  # look-at ends within this angle of the target
 
 
 @dataclass
 class LookAt:
-    q: np.ndarray
     deadline: float
     target: np.ndarray
 
@@ -79,14 +92,16 @@ class RobotController:
         self.robot_cfg = robot
         self.params = params
         self.camera = robot.camera.id
-        self.m = K.model(robot.model)
+        self.m = K.model(robot.model).narrowed(robot.limits_deg, robot.max_speed_dps)
         self.base_T = K.base_transform(robot.base.xyz, robot.base.yaw_deg)
         self.law = framing.FramingLaw()
         self.zf = framing.ZoomFocusLaw(robot.camera.hfov_range_deg, robot.camera.focus_range_m)
         self.mapper = framing.MotionMapper(self.m, self.base_T, speed_fraction=params.speed_fraction)
         self.guard = safety.MotionGuard(self.m, self.base_T, keepout_radius_m=params.keepout_radius_m)
         self.sup = safety.Supervisor(params.watchdog_timeout_s, params.jog_timeout_s)
-        self.traj = trajectory.JointTrajectory(self.m)
+        # every motion but the e-stop brake stays under the speed from which that brake stops in 100 ms
+        self.traj = trajectory.JointTrajectory(self.m, speed_cap=self.mapper.speed_cap,
+                                               jerk_fraction=params.jerk_fraction)
         self.initialized = False
         self.track: framing.TrackSample | None = None
         self.presenter: np.ndarray | None = None
@@ -107,11 +122,17 @@ class RobotController:
         self.height_error = 0.0
         self.phase = "idle"
         self.watchdog = "holding"
-        self._rates: collections.deque[tuple[float, tuple[float, float]]] = collections.deque(maxlen=128)
+        # (time, camera_optical pose, hfov) of every cycle: the camera at a track's frame time
+        self._poses: collections.deque[tuple[float, np.ndarray, float]] = collections.deque(maxlen=256)
+        self._measured: collections.deque[tuple[float, list[float], float]] = collections.deque(maxlen=300)
+        self._cam_cache: tuple[float, tuple[np.ndarray, float]] | None = None
         self.pending_events: list[tuple[str, str]] = []
 
     # -- inputs ---------------------------------------------------------------
     def on_robot_state(self, s: schemas.RobotState) -> None:
+        # the measured camera (what the camera really saw at that time; the robot may lag the setpoints)
+        if not self._measured or s.sim_time > self._measured[-1][0]:
+            self._measured.append((s.sim_time, s.q, s.zoom_hfov_deg))  # pose computed when looked up
         if not self.initialized:
             self.traj.reset(np.asarray(s.q, float))
             self.hfov, self.focus = s.zoom_hfov_deg, s.focus_m
@@ -182,22 +203,50 @@ class RobotController:
         ko, ws = self.guard.check(res.q, None if self.presenter is None else self.presenter[:2])
         if ko < 0 or ws < 0:
             raise safety.SafetyError("look_at refused: the pose would enter the keep-out zone or leave the workspace")
-        self.look = LookAt(res.q, now + self.params.look_at_timeout_s, target_world)
+        self.look = LookAt(now + self.params.look_at_timeout_s, target_world)
         self.pending_events.append(("look_at", f"turning to look at {target_world.round(2).tolist()}"))
+
+    def _look_at_axes(self, T_cam: np.ndarray) -> tuple[framing.AxisSpeeds, float]:
+        """Pan/tilt towards the look-at target: proportional to the angle still to turn, each limited
+        by the active scene's balance speed (default 50 %) like the framing law; the mapper then
+        keeps every joint under the e-stop speed cap. (axes, remaining angle in radians)."""
+        assert self.look is not None
+        az_t, el_t = framing.bearing(self.look.target - T_cam[:3, 3])
+        az_c, el_c = framing.bearing(T_cam[:3, 2])
+        e_az = (az_t - az_c + math.pi) % (2 * math.pi) - math.pi
+        e_el = el_t - el_c
+        bal = self.scene.balance if self.scene is not None else {"pan": 50.0, "tilt": 50.0}
+        p, k = self.law.p, self.params.look_at_gain
+        pan_cap, tilt_cap = abs(bal["pan"]) / 100.0 * p.pan_max_rad_s, abs(bal["tilt"]) / 100.0 * p.tilt_max_rad_s
+        axes = framing.AxisSpeeds(pan=float(np.clip(k * e_az, -pan_cap, pan_cap)),
+                                  tilt=float(np.clip(k * e_el, -tilt_cap, tilt_cap)))
+        return axes, math.hypot(e_az, e_el)
+
+    def _camera_at(self, stamp: float) -> tuple[np.ndarray, float] | None:
+        """(pose, hfov) of the camera at ``stamp``: from the measured RobotState at that time when there
+        is one (the rendered frame's true camera, even when the robot lags its setpoints), else from
+        the newest cycle not after it."""
+        if self._cam_cache is not None and self._cam_cache[0] == stamp:
+            return self._cam_cache[1]
+        for t, q, hfov in reversed(self._measured):
+            if abs(t - stamp) <= 1e-6:
+                found = self.base_T @ K.fk(self.m, np.asarray(q, float))["camera_optical"], hfov
+                self._cam_cache = (stamp, found)  # the law needs it once per track, the cycle asks 10×
+                return found
+            if t < stamp:
+                break
+        best = None
+        for t, T, hfov in reversed(self._poses):
+            best = (T, hfov)
+            if t <= stamp + 1e-9:
+                break
+        return best
 
     # -- one control cycle ---------------------------------------------------------
     def _presenter_fresh(self, now: float) -> np.ndarray | None:
         if self.presenter is not None and now - self.presenter_stamp <= self.params.presenter_max_age_s:
             return self.presenter
         return None
-
-    def _rates_at(self, stamp: float) -> tuple[float, float] | None:
-        best = None
-        for t, r in reversed(self._rates):
-            best = r
-            if t <= stamp:
-                break
-        return best
 
     def cycle(self, now: float) -> trajectory.JointSetpoint:
         d = self.sup.decide(now)
@@ -206,38 +255,42 @@ class RobotController:
         presenter = self._presenter_fresh(now)
         presenter_xy = None if presenter is None else presenter[:2]
         T_cam = self.base_T @ K.fk(self.m, self.traj.q)["camera_optical"]
+        self._poses.append((now, T_cam, self.hfov))
         out = None
         jog_lens = None
+        axes = None
         if d.motion == "brake":
             sp, self.phase = self.traj.step_brake(), "estop"
         elif self.look is not None and d.motion != "jog":
-            sp = self.traj.step_position(self.look.q)
+            axes, remaining = self._look_at_axes(T_cam)
             self.phase = "look_at"
-            if sp.finished or now > self.look.deadline:
-                self.pending_events.append(("look_at", "done" if sp.finished else "timed out"))
+            if remaining < math.radians(self.params.look_at_done_deg) or now > self.look.deadline:
+                self.pending_events.append(("look_at", "done" if now <= self.look.deadline else "timed out"))
                 self.look = None
+                axes = framing.AxisSpeeds()
                 self.z_ref = float((self.base_T @ K.fk(self.m, self.traj.q)["flange"])[2, 3])
         elif d.motion == "stop" or (d.motion == "auto" and self.scene is None):
-            sp = self.traj.step_stop()
             self.phase = "holding" if d.motion == "stop" else "idle"
+        elif d.motion == "auto":
+            cam0 = self._camera_at(self.track.stamp) if self.track else None
+            out = self.law.update(self.track, T_cam, now, self.hfov, presenter, cam0)
+            axes, self.phase = out.axes, out.phase
         else:
-            if d.motion == "auto":
-                out = self.law.update(self.track, T_cam, now, self.hfov, presenter,
-                                      self._rates_at(self.track.stamp) if self.track else None)
-                axes, self.phase = out.axes, out.phase
+            p = self.law.p
+            j = d.jog
+            axes = framing.AxisSpeeds(j["x"] * p.x_max_mps, j["y"] * p.y_max_mps,
+                                      j["pan"] * p.pan_max_rad_s, j["tilt"] * p.tilt_max_rad_s)
+            jog_lens = (j["zoom"], j["focus"])
+            self.phase = "jog"
+        if d.motion != "brake":
+            if axes is None:
+                sp = self.traj.step_stop()
             else:
-                p = self.law.p
-                j = d.jog
-                axes = framing.AxisSpeeds(j["x"] * p.x_max_mps, j["y"] * p.y_max_mps,
-                                          j["pan"] * p.pan_max_rad_s, j["tilt"] * p.tilt_max_rad_s)
-                jog_lens = (j["zoom"], j["focus"])
-                self.phase = "jog"
-            dq, _ = self.mapper.joint_velocity(self.traj.q, axes, self.z_ref)
-            g = self.guard.filter(self.traj.q, dq, presenter_xy)
-            if g.reason and g.scale < 1.0:
-                self.pending_events.append(("keepout", f"{g.reason}: motion scaled to {g.scale:.2f}"))
-            sp = self.traj.step_velocity(g.dq)
-        self._rates.append((now, self.mapper.camera_rates(sp.q, sp.dq)))
+                dq, _ = self.mapper.joint_velocity(self.traj.q, axes, self.z_ref)
+                g = self.guard.filter(self.traj.q, dq, presenter_xy)
+                if g.reason and g.scale < 1.0:
+                    self.pending_events.append(("keepout", f"{g.reason}: motion scaled to {g.scale:.2f}"))
+                sp = self.traj.step_velocity(g.dq)
         self._lens(now, T_cam, presenter, out, jog_lens, d.motion)
         self._settle(now, out)
         self.last_out = out

@@ -10,9 +10,11 @@ stepped one cycle at a time:
 - :meth:`JointTrajectory.step_position` — position interface: go to a joint target and stop there,
   all joints arriving together (scene switches, look-at, home).
 - :meth:`JointTrajectory.step_stop` — jerk-limited deceleration to standstill, then hold (watchdog).
-- :meth:`JointTrajectory.step_brake` — e-stop: decelerate every joint at its max acceleration with the
-  jerk limit waived (a category-1 stop); from the automatic speed cap (0.27 × max speed, see
-  safety.AUTO_SPEED_FRACTION) standstill is reached in 0.27 · v_max / (0.95 · a_max) = 95 ms.
+- :meth:`JointTrajectory.step_brake` — e-stop: decelerate every joint at ``BRAKE_ACCEL_FRACTION`` of its
+  max acceleration with the jerk limit waived (a category-1 stop). Every other interface runs under
+  ``speed_cap`` (the controller passes safety.estop_speed_cap: the speed from which that brake
+  stops within 100 ms), so no automatic motion — framing, look-at, the limit brake zone, the
+  watchdog stop — ever exceeds it.
 
 Position limits (ruckig's velocity interface ignores them): every cycle each joint whose bound on
 the jerk-limited stopping distance (d(v) = v/2 · (v/a + a/j) after any acceleration towards the
@@ -33,6 +35,7 @@ from robot_sim.kinematics import RobotModel
 __all__ = ["TrajectoryError", "JointSetpoint", "JointTrajectory", "stopping_distance"]
 
 CYCLE_S = 0.004
+BRAKE_ACCEL_FRACTION = 0.95  # × max acceleration: the e-stop brake and every ruckig profile
 
 
 class TrajectoryError(RuntimeError):
@@ -60,7 +63,8 @@ class JointTrajectory:
     """One robot's online trajectory generator (ruckig, ``dof`` joints, cycle ``dt``)."""
 
     def __init__(self, robot: RobotModel, dt: float = CYCLE_S, *, margin: float = math.radians(0.5),
-                 accel_fraction: float = 0.95, jerk_fraction: float = 0.95):
+                 accel_fraction: float = BRAKE_ACCEL_FRACTION, jerk_fraction: float = 0.95,
+                 speed_cap: np.ndarray | None = None):
         self.m = robot
         self.dt = dt
         self.margin = margin
@@ -68,6 +72,11 @@ class JointTrajectory:
         self.upper = robot.upper - margin
         # a little under the robot's limits so float rounding never trips the simulator's checks
         self.v_max = robot.max_speed * 0.999
+        if speed_cap is not None:
+            cap = np.asarray(speed_cap, float)
+            if cap.shape != (robot.dof,) or np.any(cap <= 0) or not np.all(np.isfinite(cap)):
+                raise TrajectoryError(f"speed_cap needs {robot.dof} positive values, got {speed_cap}")
+            self.v_max = np.minimum(self.v_max, cap)
         self.a_max = robot.max_accel * accel_fraction
         self.j_max = robot.max_jerk * jerk_fraction
         self._otg = ruckig.Ruckig(robot.dof, dt)
@@ -190,7 +199,8 @@ class JointTrajectory:
     def step_brake(self) -> JointSetpoint:
         """One cycle of the e-stop brake: every joint decelerates at its max acceleration, jerk waived."""
         a = self.a_max
-        dv = np.minimum(np.abs(self.dq), a * self.dt)
+        # (a speed within rounding of one cycle's decrement stops now rather than one cycle later)
+        dv = np.where(np.abs(self.dq) <= a * self.dt * (1.0 + 1e-9), np.abs(self.dq), a * self.dt)
         v_new = self.dq - np.sign(self.dq) * dv
         q_new = self.q + 0.5 * (self.dq + v_new) * self.dt
         ddq = (v_new - self.dq) / self.dt

@@ -1,0 +1,234 @@
+"""The robot controller service in lockstep through real Zenoh sessions (services/robot_controller/service.py).
+
+The test plays the simulator's lockstep clock itself: per frame it publishes the robot's joint
+state and the camera's Track2D, waits for the controller's acknowledgement and the RobotCommand the
+acknowledgement announces, and applies that command's 4 ms setpoints as the next joint state —
+what robot_sim.service does, without rendering. Checked: an e-stop brakes to standstill within
+100 ms and the controller keeps commanding (holding the same joints) and acknowledging every frame,
+so a lockstep studio keeps running; an ROI override is applied from the next frame on.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from middleware import keys, schemas
+from middleware.config import ZenohSettings, load_studio, validate
+from middleware.service import Service, ServiceConfig
+from robot_sim import kinematics as K
+from services.robot_controller.service import ControllerParams, ControllerService
+from tests.conftest import wait_for
+
+FPS = 25
+W, H = 640, 480
+ROI_LEFT = [0.24, 0.32, 0.42, 0.48]
+
+
+class LockstepSim:
+    """Frame-by-frame clock of one robot (rx160l/cam1) with a still presenter at a fixed world point."""
+
+    def __init__(self, user, studio, consumer: str):
+        self.user, self.consumer = user, consumer
+        r = studio.robot("rx160l")
+        self.m = K.model(r.model)
+        self.base_T = K.base_transform(r.base.xyz, r.base.yaw_deg)
+        self.q = self.m.home_q.copy()
+        self.qd = np.zeros(self.m.dof)
+        self.hfov = 40.0
+        Tc = self.camera()
+        f = (W / 2) / math.tan(math.radians(self.hfov) / 2)
+        ray = np.array([(0.5 * W - W / 2) / f, (0.45 * H - H / 2) / f, 1.0])  # image centre at home
+        self.presenter = (Tc @ np.append(3.5 * ray, 1.0))[:3]
+        self.k = 0
+        self.lock = threading.Lock()
+        self.acks: dict[int, schemas.LockstepAck] = {}
+        self.commands: dict[int, schemas.RobotCommand] = {}
+        self.states: list[schemas.ControllerState] = []
+        self.applied: list[tuple[float, np.ndarray, np.ndarray]] = []  # (sim time, q, qd) per 4 ms tick
+        user.declare_subscriber(keys.lockstep_ack(consumer), self._on(schemas.LockstepAck, self._ack))
+        user.declare_subscriber(keys.robot_command("rx160l"), self._on(schemas.RobotCommand, self._cmd))
+        user.declare_subscriber(keys.controller_state("rx160l"), self._on(
+            schemas.ControllerState, lambda m: self.states.append(m)))
+
+    @staticmethod
+    def _on(cls, fn):
+        return lambda s: fn(schemas.decode(cls, s.payload.to_bytes()))
+
+    def _ack(self, a):
+        with self.lock:
+            self.acks[a.seq] = a
+
+    def _cmd(self, c):
+        with self.lock:
+            self.commands[c.seq] = c
+
+    def camera(self) -> np.ndarray:
+        return self.base_T @ K.fk(self.m, self.q)["camera_optical"]
+
+    def put(self, key, msg):
+        self.user.put(key, schemas.encode(msg))
+
+    def frame(self) -> schemas.RobotCommand:
+        """Publish frame k (state + track), wait for its ack and announced command, apply it."""
+        t = self.k / FPS
+        self.put(keys.robot_state("rx160l"), schemas.RobotState(
+            robot="rx160l", seq=self.k, sim_time=t, wall_time=time.time(), q=self.q.tolist(),
+            qd=self.qd.tolist(), flange_pose=[0.0] * 6 + [1.0], camera_pose=[0.0] * 6 + [1.0],
+            zoom_hfov_deg=self.hfov, focus_m=3.5))
+        Tc = self.camera()
+        Xc = np.linalg.inv(Tc) @ np.append(self.presenter, 1.0)
+        f = (W / 2) / math.tan(math.radians(self.hfov) / 2)
+        self.put(keys.track2d("cam1"), schemas.Track2D(
+            camera="cam1", frame_seq=self.k, sim_time=t, wall_time=time.time(),
+            x=float(f * Xc[0] / Xc[2] + W / 2), y=float(f * Xc[1] / Xc[2] + H / 2), h=float(f * 0.27 / Xc[2]),
+            theta=0.0, covariance=[0.0] * 16, likelihood=1.0, status="tracking", width=W, height=H))
+        ok = wait_for(lambda: self.k in self.acks and all(
+            n in self.commands for n in self.acks[self.k].robot_seq.values()), 10.0)
+        assert ok, f"frame {self.k}: no lockstep ack (or its command) from the controller"
+        cmd = self.commands[self.acks[self.k].robot_seq["rx160l"]]
+        assert cmd.q_seq is not None and len(cmd.q_seq) == 10 and cmd.dt == pytest.approx(0.004)
+        prev = self.q
+        for i, q in enumerate(cmd.q_seq):
+            q = np.asarray(q)
+            self.qd = (q - prev) / 0.004
+            self.applied.append((t + (i + 1) * 0.004, q, self.qd))
+            prev = q
+        self.q = prev
+        self.hfov = cmd.zoom_hfov_deg or self.hfov
+        self.k += 1
+        return cmd
+
+
+@pytest.fixture
+def lockstep(router, client_factory):
+    studio = load_studio()
+    name = "controller_rx160l"
+    params = {"robot": "rx160l", "lockstep": True, "freed": False, "track_wait_s": 2.0}
+    svc = Service(ServiceConfig(name=name, kind="robot_controller", studio=studio, params=params,
+                                zenoh=ZenohSettings(mode="client", connect=[router])), install_signals=False)
+    user = client_factory()
+    sim = LockstepSim(user, studio, name)
+    cs = ControllerService(svc, validate(ControllerParams, params, "test"))
+    worker = threading.Thread(target=cs.run_lockstep, daemon=True)
+    worker.start()
+    time.sleep(0.3)
+    yield sim, cs
+    svc.stop.set()
+    worker.join(3)
+    cs.close()
+    svc.close()
+
+
+def _scene(sim, roi, take_id=1):
+    sim.put(keys.ACTIVE_SCENE, schemas.ActiveScene(
+        rundown_id="t", scene_id="left", scene_name="left third", index=0, take_id=take_id, taken_wall=time.time(),
+        transition_s=1.0, cameras={"cam1": schemas.CameraScene(roi=list(roi), target_height=0.2)}))
+
+
+def test_estop_in_lockstep_brakes_within_100ms_then_keeps_commanding_hold(lockstep):
+    sim, cs = lockstep
+    sim.frame()  # the controller picks up the robot's state
+    _scene(sim, ROI_LEFT)  # presenter at the centre, ROI on the left third: the camera turns
+    assert wait_for(lambda: cs.ctl.scene is not None, 5.0)
+    for _ in range(6):
+        sim.frame()
+    assert np.max(np.abs(sim.applied[-1][2])) > math.radians(1.0), "the camera should be framing"
+    cap = cs.ctl.mapper.speed_cap
+    assert all(np.all(np.abs(qd) <= cap * (1 + 1e-6)) for _, _, qd in sim.applied)
+    # e-stop between two frames, as the REST API sends it
+    sim.put(keys.controller_command("rx160l"), schemas.ControlCommand(robot="rx160l", action="estop", reason="test"))
+    assert wait_for(lambda: cs.ctl.sup.estop.active, 5.0)
+    t_estop = sim.k / FPS  # the next frame interval is the first the controller can still change
+    for _ in range(15):  # 0.6 s: the controller acknowledges and commands every frame
+        sim.frame()
+    moving = [t for t, _, qd in sim.applied if t > t_estop and np.max(np.abs(qd)) > 1e-9]
+    assert moving and moving[-1] - t_estop <= 0.1 + 1e-9, "not at standstill 100 ms after the e-stop"
+    held = [q for t, q, _ in sim.applied if t >= t_estop + 0.1]
+    assert len(held) >= 100 and all(np.array_equal(q, held[0]) for q in held), "joints drift while e-stopped"
+    assert wait_for(lambda: sim.states and sim.states[-1].estop and sim.states[-1].phase == "estop", 2.0)
+    # look_at is refused while latched; reset releases it and framing resumes
+    sim.put(keys.controller_command("rx160l"), schemas.ControlCommand(robot="rx160l", action="reset"))
+    assert wait_for(lambda: not cs.ctl.sup.estop.active, 5.0)
+    for _ in range(10):
+        sim.frame()
+    assert np.max(np.abs(sim.applied[-1][2])) > 1e-6 or not np.array_equal(sim.applied[-1][1], held[0])
+
+
+def test_roi_override_applies_from_the_next_frame(lockstep):
+    sim, cs = lockstep
+    sim.frame()
+    _scene(sim, [0.4, 0.3, 0.6, 0.6], take_id=7)  # presenter inside: no motion
+    assert wait_for(lambda: cs.ctl.scene is not None, 5.0)
+    for _ in range(5):
+        sim.frame()
+    q_still = sim.q.copy()
+    assert np.array_equal(sim.applied[-1][1], q_still) and np.max(np.abs(sim.applied[-1][2])) == 0.0
+    # an override for another take is stale and ignored; one for this take (the REST PUT) applies
+    sim.put(keys.roi_override("cam1"), schemas.RoiOverride(camera="cam1", roi=ROI_LEFT, take_id=6))
+    sim.frame()
+    assert list(cs.ctl.scene.roi) == [0.4, 0.3, 0.6, 0.6]
+    sim.put(keys.roi_override("cam1"), schemas.RoiOverride(camera="cam1", roi=ROI_LEFT, take_id=7))
+    assert wait_for(lambda: list(cs.ctl.scene.roi) == ROI_LEFT, 2.0)
+    sim.frame()
+    assert wait_for(lambda: sim.states and sim.states[-1].settle == "switching", 2.0)
+    for _ in range(4):
+        sim.frame()
+    assert np.max(np.abs(sim.applied[-1][2])) > math.radians(1.0), "no motion towards the new ROI"
+    # the camera turns right (its yaw about world z falls) to put the presenter on the left third
+    yaw = [math.atan2(*(sim.base_T @ K.fk(sim.m, q)["camera_optical"])[[1, 0], 2]) for _, q, _ in sim.applied[-20:]]
+    assert yaw[-1] < yaw[0]
+
+
+# ------------------------------------------------------------------ look_at (no bus: RobotController)
+
+def _controller(balance_pan: float | None):
+    from services.robot_controller.service import RobotController
+
+    studio = load_studio()
+    robot = studio.robot("rx160l")
+    ctl = RobotController(studio, robot, validate(ControllerParams, {"robot": "rx160l"}, "test"))
+    m = ctl.m
+    ctl.on_robot_state(schemas.RobotState(
+        robot="rx160l", seq=0, sim_time=0.0, wall_time=0.0, q=m.home_q.tolist(), qd=[0.0] * 6,
+        flange_pose=[0.0] * 6 + [1.0], camera_pose=[0.0] * 6 + [1.0], zoom_hfov_deg=40.0, focus_m=3.5))
+    if balance_pan is not None:
+        ctl.on_scene(schemas.ActiveScene(
+            rundown_id="t", scene_id="s", scene_name="s", index=0, take_id=1, taken_wall=0.0, transition_s=1.0,
+            cameras={"cam1": schemas.CameraScene(roi=ROI_LEFT, target_height=0.2,
+                                                 balance={"x": 50, "y": 50, "pan": balance_pan, "tilt": 50})}), 0.0)
+    return ctl
+
+
+@pytest.mark.parametrize("balance_pan", [20.0, None])
+def test_look_at_is_limited_by_the_speed_cap_and_the_scenes_balance(balance_pan):
+    """Safety finding (c): look_at (the handover's "bring the presenter into view") turns at most at
+    the scene's pan balance speed (default 50 %) with every joint under the e-stop speed cap."""
+    ctl = _controller(balance_pan)
+    T0 = ctl.camera_T()
+    c = T0[:3, 3]
+    az0 = math.atan2(T0[1, 2], T0[0, 2])
+    a = az0 + math.radians(30.0)  # 30° to the left, at the camera's height
+    target = c + 3.0 * np.array([math.cos(a), math.sin(a), 0.0])
+    ctl.on_control(schemas.ControlCommand(robot="rx160l", action="look_at", target=target.tolist()), 0.0)
+    assert ctl.look is not None
+    pan_cap = (balance_pan if balance_pan is not None else 50.0) / 100 * ctl.law.p.pan_max_rad_s
+    now, yaw_prev, fastest = 0.0, az0, 0.0
+    while ctl.look is not None and now < 6.0:
+        sp = ctl.cycle(now)
+        assert np.all(np.abs(sp.dq) <= ctl.mapper.speed_cap * (1 + 1e-9))
+        T = ctl.camera_T()
+        yaw = math.atan2(T[1, 2], T[0, 2])
+        fastest = max(fastest, abs(yaw - yaw_prev) / 0.004)
+        yaw_prev = yaw
+        now += 0.004
+    assert ctl.look is None and ("look_at", "done") in ctl.pending_events
+    assert fastest <= pan_cap * 1.02  # the balance speed (2 %: the horizon correction's share)
+    assert fastest >= 0.9 * pan_cap  # and it did turn at about that speed
+    assert now >= math.radians(30.0) / pan_cap  # so it took at least angle / balance speed
+    T = ctl.camera_T()
+    d = (target - T[:3, 3]) / np.linalg.norm(target - T[:3, 3])
+    assert math.degrees(math.acos(min(1.0, float(d @ T[:3, 2])))) < 1.0
