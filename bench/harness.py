@@ -464,7 +464,9 @@ class StudioRun(_Recording):
                     self._alive_ever.add(name)
                 else:
                     self._alive.discard(name)
-                    if name == "sim" and "sim" in self._alive_ever:
+                    # the token also goes when the connection drops (a router restart): only a sim
+                    # process that is gone ends the run
+                    if name == "sim" and "sim" in self._alive_ever and not self._sim_process_alive():
                         self.sim_done.set()
 
         self._subs.append(self.session.liveliness().declare_subscriber(keys.ALIVE_ALL, on_alive, history=True))
@@ -517,6 +519,18 @@ class StudioRun(_Recording):
                 self.sim_done.set()
 
     # -------------------------------------------------------------- helpers
+    def _sim_process_alive(self) -> bool:
+        if self.proc is None or self.proc.poll() is not None:
+            return False
+        for pid in descendants(self.proc.pid):
+            try:
+                argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"--name" in argv and argv[argv.index(b"--name") + 1:][:1] == [b"sim"]:
+                return True
+        return False
+
     def alive(self) -> set[str]:
         with self._lock:
             return set(self._alive)

@@ -5,8 +5,10 @@ computed joint setpoints. This module is that interface's simulated side, pure (
 no clock): :meth:`SimRobot.command` takes a position / velocity / hold setpoint (up to 250 Hz)
 plus zoom and focus, checks it against the robot's position, velocity and acceleration limits,
 and returns a :class:`Fault` naming the joint for every violation; :meth:`SimRobot.step` moves
-the joints in 4 ms control ticks towards the (clamped) setpoint along ruckig's time-optimal,
-jerk-limited trajectory, so the speed and acceleration limits hold by construction. A limit-violating command is
+the joints in 4 ms control ticks: a feasible stream (each setpoint within the speed and
+acceleration limits of the one a tick before) is followed exactly, as the ideal servo loop below
+would; anything else — the first setpoint, a jump, a stale stream — is approached along ruckig's
+time-optimal, jerk-limited trajectory, so the speed and acceleration limits hold by construction. A limit-violating command is
 clamped, never obeyed. Velocity setpoints older than ``WATCHDOG_S`` decay to a stop.
 Departures: no dynamics or PID (the CS-8's servo loop is taken as ideal within the limits); the
 motion is jerk-limited too (kinematics.max_jerk), which the CS-8 interface does not promise.
@@ -62,6 +64,7 @@ class SimRobot:
         self.v_ff = np.zeros(model.dof)
         self.a_ff = np.zeros(model.dof)
         self.ff_until = -1.0
+        self._exact = False  # the last setpoint is a feasible continuation of a stream
         self.hfov = float(np.clip(hfov0 if hfov0 is not None else sum(hfov_range) / 2, *hfov_range))
         self.focus = float(np.clip(focus0, *focus_range))
         self.hfov_target, self.focus_target = self.hfov, self.focus
@@ -108,6 +111,9 @@ class SimRobot:
                             f"{names[i]} setpoints imply {math.degrees(abs(a[i])):.0f}°/s², limit "
                             f"{math.degrees(m.max_accel[i]):.0f}°/s²; motion clamped")
             self.mode = "position"
+            # a feasible streamed setpoint (within the position, speed and acceleration limits, the
+            # previous one a tick ago) is followed exactly on the next tick: the ideal servo loop
+            self._exact = streaming and len(faults) == 0
             self.q_target = qc
             self.v_ff = np.clip(v, -m.max_speed, m.max_speed)
             self.a_ff = np.clip(a, -m.max_accel, m.max_accel) if streaming else np.zeros(m.dof)
@@ -132,12 +138,14 @@ class SimRobot:
                                 f"{names[i]} velocity step implies {math.degrees(abs(a[i])):.0f}°/s², limit "
                                 f"{math.degrees(m.max_accel[i]):.0f}°/s²; acceleration clamped")
             self.mode = "velocity"
+            self._exact = False
             self.qd_target = qdc
             self.last_cmd_q, self.last_cmd_v = None, qdc
         elif mode is None:
             pass  # zoom / focus only
         elif mode == "hold":
             self.mode = "hold"
+            self._exact = False
             self.q_target = self.q.copy()
             self.v_ff[:] = 0
             self.last_cmd_q, self.last_cmd_v = None, np.zeros(m.dof)
@@ -185,7 +193,16 @@ class SimRobot:
             v = np.clip(v, -np.sqrt(2 * a * room_lo) * 0.7, np.sqrt(2 * a * room_hi) * 0.7)
             inp.control_interface = ControlInterface.Velocity
             inp.target_velocity = list(v)
+        elif self._exact and self.time < self.ff_until - 1e-12:
+            # the ideal servo on a feasible stream: at the setpoint with its speed and acceleration
+            self._exact = False
+            self.q = self.q_target.copy()
+            self.qd = self.v_ff.copy()
+            self.qdd = self.a_ff.copy()
+            self._advance_lens(h)
+            return
         else:
+            self._exact = False
             fresh = self.time < self.ff_until - 1e-12
             at_limit = (self.q_target <= m.lower + 1e-9) | (self.q_target >= m.upper - 1e-9)
             ff = np.where(at_limit | (not fresh), 0.0, self.v_ff)
@@ -207,6 +224,10 @@ class SimRobot:
             self.q = np.clip(q, m.lower, m.upper)
             self.qd = np.where(hit, 0.0, np.clip(qd, -m.max_speed, m.max_speed))
             self.qdd = np.where(hit, 0.0, qdd)
+        self._advance_lens(h)
+
+    def _advance_lens(self, h: float) -> None:
+        """Zoom and focus towards their targets at the lens's full-range speeds; the clock ticks."""
         zr = (self.hfov_range[1] - self.hfov_range[0]) / ZOOM_FULL_RANGE_S * h
         self.hfov += float(np.clip(self.hfov_target - self.hfov, -zr, zr))
         fr = (self.focus_range[1] - self.focus_range[0]) / FOCUS_FULL_RANGE_S * h

@@ -102,3 +102,42 @@ def test_zoom_and_focus_clamped_to_lens_range(robot):
     assert robot.hfov == pytest.approx(60.0)
     assert robot.focus == pytest.approx(0.5)
     assert robot.faults == 2
+
+
+def test_feasible_stream_followed_exactly_and_a_brake_stops_in_100ms(robot):
+    """The ideal servo: a stream within the speed and acceleration limits is tracked with no lag, so
+    a controller's brake from the e-stop speed cap (safety.estop_speed_cap) stops within 100 ms."""
+    m = robot.model
+    peak = 0.27 * m.max_speed
+    v, q = np.zeros(m.dof), robot.q.copy()
+    robot.command("position", q=q)  # the stream starts where the robot stands
+    robot.step(TICK_S)
+    while np.any(v < peak):  # ramp up at half the acceleration limit
+        v = np.minimum(v + 0.5 * m.max_accel * TICK_S, peak)
+        q = q + v * TICK_S
+        assert robot.command("position", q=q) == []
+        robot.step(TICK_S)
+        assert np.max(np.abs(robot.q - q)) < 1e-12 and np.allclose(robot.qd, v)
+    t = 0.0
+    while np.any(v > 0):  # brake at 95 % of the acceleration limit
+        v = np.maximum(v - 0.95 * m.max_accel * TICK_S, 0.0)
+        q = q + v * TICK_S
+        assert robot.command("position", q=q) == []
+        robot.step(TICK_S)
+        t += TICK_S
+    assert t <= 0.100 and np.max(np.abs(robot.qd)) < 1e-3 and np.max(np.abs(robot.q - q)) < 1e-12
+
+
+def test_infeasible_jump_is_not_followed_exactly(robot):
+    q0 = robot.q.copy()
+    robot.command("position", q=q0)
+    robot.step(TICK_S)
+    jump = q0 + np.radians(5.0)  # 5° in one tick: far beyond every speed limit
+    faults = robot.command("position", q=jump)
+    assert faults and all(f.kind in ("velocity", "acceleration") for f in faults)
+    robot.step(TICK_S)
+    assert np.all(np.abs(robot.qd) <= m_speed(robot) + 1e-9) and np.max(np.abs(robot.q - jump)) > np.radians(4.0)
+
+
+def m_speed(robot):
+    return robot.model.max_speed
