@@ -244,6 +244,9 @@ class StudioRun(_Recording):
         for s in services:
             if s["kind"] == "sim":
                 p = s["params"]
+                for k in ("truth_cameras", "overhead_every"):  # the demo's economies: a bench needs it all
+                    if k not in self.params.get(s["name"], {}):
+                        p.pop(k, None)
                 if self.frames is not None:
                     p.setdefault("frames", int(self.frames))
                 if self.lockstep:

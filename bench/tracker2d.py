@@ -12,6 +12,13 @@ Methods (names of shared/BENCHMARKS.md):
   opencv_kcf       cv2.TrackerKCF   (opencv-contrib, run in a separate venv the bench creates)
   opencv_csrt      cv2.TrackerCSRT  (opencv-contrib, likewise)
 
+Known camera inputs (``--inputs``): our tracker gets what the live service gets with every frame —
+its intrinsics, so a zoom is a known input (default) — and, with ``zoom+rotation``, the robot's
+reported camera rotation (RobotState.camera_pose) as well. The box trackers take no such input.
+On these recordings the scripted camera operators pan slowly (≤ 0.5° per frame); the rotation
+input gains 0.05 px on the walks and costs partial_occlusion (where cam2's track drifts on a
+shirt-blue poster, the compensated prediction drifts faster), so it is not the default here.
+
 Box trackers report boxes; a box maps to a pose (x, y, h, θ=0) by keeping the neck point's
 relative position in the box and h ∝ box height, both calibrated on the method's own first-frame
 output against the first-frame truth (the fairest mapping a user of that tracker could make).
@@ -218,22 +225,41 @@ class ContribRun:
 
 
 # --------------------------------------------------------------------------- ours
-def run_ccd(frames: list, init_pose, times_s: list[float], settings=None) -> dict:
-    """Our tracker over the frames (fed RGB, as the simulator publishes them); poses and seconds."""
+def camera_views(rows: list[dict], camera: str, inputs: str) -> list | None:
+    """Per frame, what the live service knows of its camera: the Frame's intrinsics (zoom) and,
+    with ``inputs`` = zoom+rotation, the robot's reported camera_optical pose (RobotState)."""
+    if inputs == "none":
+        return None
+    from services.person_tracker.kalman import CameraView, quat_matrix
+
+    views = []
+    for row in rows:
+        c = row["cameras"][camera]
+        rot = None
+        if inputs == "zoom+rotation" and c.get("robot") in row.get("robots", {}):
+            rot = quat_matrix(row["robots"][c["robot"]]["camera_pose"][3:])
+        views.append(CameraView(c["fx"], c["fy"], c["cx"], c["cy"], rot))
+    return views
+
+
+def run_ccd(frames: list, init_pose, times_s: list[float], settings=None, views: list | None = None) -> dict:
+    """Our tracker over the frames (fed RGB, as the simulator publishes them); poses and seconds.
+    ``views``: per frame the camera's known intrinsics / rotation (None: not used)."""
     from services.person_tracker.tracker import PersonTracker
 
     trk = PersonTracker(settings)
     poses: list[list[float] | None] = []
     times: list[float] = []
+    view = (lambda k: views[k]) if views is not None else (lambda k: None)
     first = np.ascontiguousarray(_bgr(frames[0])[:, :, ::-1])
-    trk.init(np.asarray(init_pose, float), times_s[0])
-    trk.step(first, times_s[0] + 1e-6)  # compile and learn the appearance on the first frame …
-    trk.init(np.asarray(init_pose, float), times_s[0])  # … then start from the same truth as the others
+    trk.init(np.asarray(init_pose, float), times_s[0], view=view(0))
+    trk.step(first, times_s[0] + 1e-6, view(0))  # compile and learn the appearance on the first frame …
+    trk.init(np.asarray(init_pose, float), times_s[0], view=view(0))  # … then start from the same truth
     poses.append([float(v) for v in init_pose])
     for k, frame in enumerate(frames[1:], start=1):
         img = np.ascontiguousarray(_bgr(frame)[:, :, ::-1])
         t0 = time.perf_counter()
-        est = trk.step(img, times_s[k])
+        est = trk.step(img, times_s[k], view(k))
         times.append(time.perf_counter() - t0)
         poses.append([float(v) for v in est.pose])
     return {"poses": poses, "times": times}
@@ -381,6 +407,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--recordings", default=None, help="folder of <scenario>/ recordings "
                     "(default $STUDIO_RECORDINGS, else data/recordings)")
     ap.add_argument("--record", action="store_true", help="record missing scenarios with the simulator")
+    ap.add_argument("--inputs", default="zoom", choices=("none", "zoom", "zoom+rotation"),
+                    help="known camera inputs our tracker uses: none, the frames' intrinsics (zoom, "
+                    "default), or also the robots' reported camera rotation")
     ap.add_argument("--out", default=str(RESULTS))
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -428,7 +457,8 @@ def main(argv: list[str] | None = None) -> int:
             images = [cv2.imread(f, cv2.IMREAD_COLOR) for f in files]  # decoded once, outside the timing
             for m in args.methods:
                 if m == "ccd_kalman":
-                    results[m] = run_ccd(images, init, times_s[start:])
+                    results[m] = run_ccd(images, init, times_s[start:],
+                                         views=camera_views(rows_c, cam, args.inputs))
                 elif m not in CONTRIB_METHODS:
                     results[m] = run_opencv(m, images, init)
             del images
@@ -458,7 +488,8 @@ def main(argv: list[str] | None = None) -> int:
         "machine": machine,
         "options": {"quick": bool(args.quick), "threads": 1, "frames": frames_limit, "pinned_cpu": cpu,
                     "contrib_cpu": worker_cpu,
-                    "cameras": args.cameras or "all robot cameras", "visible_min": VISIBLE},
+                    "cameras": args.cameras or "all robot cameras", "visible_min": VISIBLE,
+                    "ccd_camera_inputs": args.inputs},
         "rows": rows,
     }
     (out / "tracker2d.json").write_text(json.dumps(doc, indent=1))

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.person_tracker.kalman import PoseFilter, PoseFilterSettings
+from services.person_tracker.kalman import (CameraView, PoseFilter, PoseFilterSettings, camera_homography,
+                                          quat_matrix, transfer_pose)
 
 POSE = np.array([320.0, 240.0, 100.0, 0.1])
 
@@ -85,3 +86,94 @@ def test_bad_settings_and_poses_are_refused():
         f.predict(1.0)
     with pytest.raises(ValueError, match="h > 0"):
         f.initialize(np.array([1.0, 2.0, -5.0, 0.0]), t=0.0)
+
+
+# ------------------------------------------------------------------ known camera motion
+def _rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _project(view: CameraView, X: np.ndarray) -> np.ndarray:
+    """Pixel of world point X in a camera at the origin with world-from-camera rotation view.rotation."""
+    xc = view.rotation.T @ X
+    return (view.K @ (xc / xc[2]))[:2]
+
+
+def _pose_in(view: CameraView, neck: np.ndarray, top: np.ndarray, right: np.ndarray) -> np.ndarray:
+    n, t, r = _project(view, neck), _project(view, top), _project(view, right)
+    return np.array([n[0], n[1], np.hypot(*(t - n)), np.arctan2(*(r - n)[::-1])])
+
+
+def test_a_zoom_about_the_principal_point_scales_the_pose_exactly():
+    prev, cur = CameraView(800.0, 800.0, 320.0, 240.0), CameraView(1000.0, 1000.0, 320.0, 240.0)
+    H = camera_homography(prev, cur)
+    pose, J = transfer_pose(np.array([400.0, 200.0, 80.0, 0.1]), H)
+    np.testing.assert_allclose(pose, [320 + 1.25 * 80, 240 - 1.25 * 40, 100.0, 0.1], atol=1e-9)
+    np.testing.assert_allclose(J, np.diag([1.25, 1.25, 1.25, 1.0]), atol=1e-6)
+
+
+def test_a_turning_camera_moves_the_pose_as_the_projection_of_the_presenter_does():
+    # a presenter 4 m in front; the camera pans by 3° and tilts by 1° and zooms in between frames
+    neck, top, right = np.array([0.3, 0.1, 4.0]), np.array([0.3, -0.22, 4.0]), np.array([0.5, 0.1, 4.0])
+    prev = CameraView(800.0, 800.0, 320.0, 240.0, _rot_y(0.02))
+    cur = CameraView(880.0, 880.0, 320.0, 240.0, _rot_y(0.02 + np.radians(3)) @ _rot_x(np.radians(1)))
+    before, after = _pose_in(prev, neck, top, right), _pose_in(cur, neck, top, right)
+    assert np.hypot(*(after[:2] - before[:2])) > 40  # a real jump for a Brownian prediction
+    mapped, _ = transfer_pose(before, camera_homography(prev, cur))
+    np.testing.assert_allclose(mapped[:2], after[:2], atol=1e-6)       # points map exactly
+    assert mapped[2] == pytest.approx(after[2], rel=2e-3)               # h: a 0.2 % perspective term
+    assert mapped[3] == pytest.approx(after[3], abs=2e-3)
+    # without the rotations only the zoom is known
+    zoom_only = camera_homography(CameraView(800.0, 800.0, 320.0, 240.0), CameraView(880.0, 880.0, 320.0, 240.0))
+    np.testing.assert_allclose(zoom_only, np.diag([1.1, 1.1, 1.0]) + np.array([[0, 0, -32.0], [0, 0, -24.0], [0, 0, 0]]))
+
+
+def test_filter_transfer_maps_the_mean_velocity_and_covariance():
+    f = PoseFilter(PoseFilterSettings(motion_model="constant_velocity"))
+    f.initialize(POSE, t=0.0)
+    f.kf.x[4:] = [30.0, -10.0, 2.0, 0.0]
+    P0 = f.kf.P.copy()
+    H = camera_homography(CameraView(800.0, 800.0, 320.0, 240.0), CameraView(1200.0, 1200.0, 320.0, 240.0))
+    mean, cov = f.transfer(H)
+    np.testing.assert_allclose(mean, [320.0, 240.0, 150.0, 0.1], atol=1e-6)
+    np.testing.assert_allclose(f.velocity, [45.0, -15.0, 3.0, 0.0], atol=1e-6)
+    T = np.diag([1.5, 1.5, 1.5, 1.0, 1.5, 1.5, 1.5, 1.0])
+    np.testing.assert_allclose(f.kf.P, T @ P0 @ T, rtol=1e-6, atol=1e-4)  # finite-difference Jacobian
+    assert cov[2, 2] == pytest.approx(1.5 ** 2 * P0[2, 2])
+
+
+def test_bad_camera_views_are_refused():
+    with pytest.raises(ValueError, match="fx, fy > 0"):
+        CameraView(0.0, 800.0, 320.0, 240.0)
+    with pytest.raises(ValueError, match="rotation matrix"):
+        CameraView(800.0, 800.0, 320.0, 240.0, np.ones((3, 3)))
+    with pytest.raises(ValueError, match="quaternion"):
+        quat_matrix([0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(quat_matrix([0.0, 0.0, np.sin(0.25), np.cos(0.25)]),
+                               [[np.cos(0.5), -np.sin(0.5), 0], [np.sin(0.5), np.cos(0.5), 0], [0, 0, 1]], atol=1e-12)
+
+
+def test_a_motion_that_maps_the_pose_behind_the_camera_is_refused_and_the_tracker_keeps_its_pose():
+    from services.person_tracker.tracker import PersonTracker
+
+    behind = np.diag([1.0, 1.0, -1.0])  # w < 0 everywhere
+    with pytest.raises(ValueError, match="behind the camera"):
+        transfer_pose(POSE, behind)
+    f = PoseFilter()
+    f.initialize(POSE, t=0.0)
+    with pytest.raises(ValueError):
+        f.transfer(behind)
+    np.testing.assert_allclose(f.pose, POSE)  # unchanged
+    trk = PersonTracker()
+    a = CameraView(800.0, 800.0, 320.0, 240.0, np.eye(3))
+    b = CameraView(800.0, 800.0, 320.0, 240.0, _rot_y(np.pi))  # turned right round
+    trk.init(POSE, 0.0, view=a)
+    trk._follow_camera(b)
+    assert trk.transfer_failures == 1
+    np.testing.assert_allclose(trk.filter.pose, POSE)

@@ -8,6 +8,7 @@ import time
 import cv2
 import numpy as np
 import pytest
+import zenoh
 
 from middleware import keys
 from middleware.config import ConfigError, ZenohSettings
@@ -78,10 +79,25 @@ def tracker_app(router, client_factory, studio_cfg):
         svc.close()
 
 
+def routed(test_session, svc: Service, *extra_keys: str, timeout: float = 20.0) -> None:
+    """Wait until every key the test and the service exchange reaches a subscriber on the other
+    side (a fixed sleep is not enough on a loaded machine: a frame sent too early is lost)."""
+    probes = [test_session.declare_publisher(k)
+              for k in (keys.frame("cam1"), keys.tracker_command("cam1"), *extra_keys)]
+    probes += [svc.session.declare_publisher(k)
+               for k in (keys.track2d("cam1"), keys.event(NAME), keys.lockstep_ack(NAME))]
+    ok = wait_for(lambda: all(p.matching_status.matching for p in probes), timeout)
+    for p in probes:
+        p.undeclare()
+    assert ok, "the subscriptions did not reach the router"
+
+
 def step(pub_session, inbox: Inbox, frame: Frame, timeout: float = 10.0) -> None:
     """Publish one frame and wait, as the lockstep clock does, for its acknowledgement."""
     n = len(inbox.acks)
-    pub_session.put(keys.frame("cam1"), encode(frame))
+    # blocking congestion control: by default Zenoh drops a message (here a 0.9 MB frame, many
+    # fragments) when the transmit queue is full, which a loaded machine makes happen
+    pub_session.put(keys.frame("cam1"), encode(frame), congestion_control=zenoh.CongestionControl.BLOCK)
     assert wait_for(lambda: len(inbox.acks) > n, timeout), f"no ack for frame {frame.seq}"
 
 
@@ -94,7 +110,7 @@ def test_service_tracks_a_recorded_stream_in_lockstep(tracker_app, client_factor
                                                     history=True)
     svc, app = tracker_app()
     assert wait_for(lambda: alive, 5.0), "no lockstep liveliness token"
-    time.sleep(0.3)  # let the subscriptions reach the router
+    routed(test, svc)
     x, y, h, th = clip.truth(0)
     test.put(keys.tracker_command("cam1"), encode(TrackerCommand(camera="cam1", action="init", x=x, y=y, h=h, theta=th)))
     time.sleep(0.2)
@@ -122,7 +138,7 @@ def test_bad_frames_produce_events_and_the_service_keeps_tracking(tracker_app, c
     test = client_factory()
     inbox = Inbox(test)
     svc, app = tracker_app(init_pose=[float(v) for v in clip.truth(0)])
-    time.sleep(0.5)
+    routed(test, svc)
     step(test, inbox, frame_of(clip, 0))
     small = cv2.resize(clip.image(1), (320, 240))
     step(test, inbox, frame_of(clip, 1, image=small))
@@ -145,7 +161,7 @@ def test_commands_stop_start_redetect_and_refuse_a_bad_init(tracker_app, client_
     test = client_factory()
     inbox = Inbox(test)
     svc, app = tracker_app(auto_redetect=False)
-    time.sleep(0.5)
+    routed(test, svc)
 
     def cmd(**kw):
         test.put(keys.tracker_command("cam1"), encode(TrackerCommand(camera="cam1", **kw)))
@@ -222,3 +238,44 @@ def test_service_process_on_an_opencv_source_publishes_tracks_and_stops_on_sigin
     assert all(t.status == "tracking" for t in inbox.tracks[:5])
     proc.send_signal(signal.SIGINT)
     assert proc.wait(15) == 0
+
+
+@pytest.mark.parametrize("ego_motion", [True, False])
+def test_service_follows_a_fast_pan_with_the_robots_camera_pose(tracker_app, client_factory, ego_motion):
+    """RobotState (the robot's camera_optical pose) goes into the prediction; without it the
+    contour is left behind by a 39 px/frame pan."""
+    from middleware.schemas import RobotState
+    from tests.test_person_tracker_ccd import synthetic_frame
+    from tests.test_person_tracker_tracker import _panned
+
+    test = client_factory()
+    inbox = Inbox(test)
+    svc, app = tracker_app(ego_motion=ego_motion)
+    assert app.robot == ("rx160l" if ego_motion else None)
+    routed(test, svc, *([keys.robot_state("rx160l")] if ego_motion else []))
+    angles = [np.radians(14.0) * np.sin(k / 5) for k in range(25)]
+    _, pose0 = _panned(angles[0])
+    test.put(keys.tracker_command("cam1"), encode(TrackerCommand(camera="cam1", action="init", x=pose0[0],
+                                                                 y=pose0[1], h=pose0[2], theta=pose0[3])))
+    time.sleep(0.2)
+    truths = {}
+    for k, a in enumerate(angles):
+        t = k / 25
+        view, truth = _panned(a)
+        truths[k] = truth
+        test.put(keys.robot_state("rx160l"), encode(RobotState(
+            robot="rx160l", seq=k, sim_time=t, wall_time=1000.0 + t, q=[0.0] * 6, qd=[0.0] * 6,
+            flange_pose=[0.0] * 6 + [1.0], camera_pose=[0.0, 0.0, 0.0, 0.0, np.sin(a / 2), 0.0, np.cos(a / 2)],
+            zoom_hfov_deg=43.6, focus_m=3.0)))
+        if ego_motion:
+            assert wait_for(lambda: app.camera_rotation(t) is not None, 5.0), f"no RobotState for frame {k}"
+        img = synthetic_frame(truth, clutter=True, seed=k % 4)
+        step(test, inbox, Frame(camera="cam1", seq=k, sim_time=t, wall_time=1000.0 + t, width=640, height=480,
+                                pixel_format="rgb8", fx=view.fx, fy=view.fy, cx=view.cx, cy=view.cy,
+                                renderer="test", pixels=img.tobytes()))
+    assert wait_for(lambda: len(inbox.tracks) >= len(angles), 5.0)
+    err = np.array([np.hypot(tr.x - truths[tr.frame_seq][0], tr.y - truths[tr.frame_seq][1]) for tr in inbox.tracks])
+    if ego_motion:
+        assert err.max() < 2.0 and svc.counters["robot_states_missing"] == 0
+    else:
+        assert err.mean() > 20.0

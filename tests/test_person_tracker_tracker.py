@@ -8,7 +8,7 @@ from skimage import data as skdata
 
 from services.person_tracker.ccd import CCDModel, ccd_fit
 from services.person_tracker.face import FaceBoxMapping, FaceDetector, face_to_pose, pose_to_face_box
-from services.person_tracker.kalman import PoseFilterSettings
+from services.person_tracker.kalman import CameraView, PoseFilterSettings
 from services.person_tracker.omega import OmegaShape, render_mask
 from services.person_tracker.tracker import PersonTracker, TrackerSettings
 from tests.test_person_tracker_ccd import SIZE, synthetic_frame
@@ -145,3 +145,65 @@ def test_viola_jones_finds_a_frontal_face_and_maps_it_near_the_presenter():
     assert np.hypot(*(poses[0][:2] - truth[:2])) < 0.25 * truth[2]
     assert abs(poses[0][2] / truth[2] - 1) < 0.3
     assert FaceDetector().detect(synthetic_frame(truth, seed=2)) == []  # no face, no detection
+
+
+# ------------------------------------------------------------------ known camera motion (ego-motion)
+def _rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _panned(angle: float, fx: float = 800.0) -> tuple[CameraView, np.ndarray]:
+    """The camera panned by ``angle`` and the pose it sees of a still presenter 3 m away."""
+    view = CameraView(fx, fx, 320.0, 240.0, _rot_y(angle))
+    pix = []
+    for X in ([0.0, 0.05, 3.0], [0.0, -0.30, 3.0], [0.2, 0.05, 3.0]):  # neck, head top, right shoulder
+        xc = view.rotation.T @ np.array(X)
+        pix.append((view.K @ (xc / xc[2]))[:2])
+    n, t, r = pix
+    return view, np.array([n[0], n[1], np.hypot(*(t - n)), np.arctan2(*(r - n)[::-1])])
+
+
+def test_a_fast_pan_is_followed_with_the_camera_rotation_and_lost_without():
+    angles = [np.radians(14.0) * np.sin(k / 5) for k in range(50)]  # up to 39 px per frame
+    errors = {}
+    for known in (True, False):
+        view0, pose0 = _panned(angles[0])
+        trk = PersonTracker()
+        trk.init(pose0, 0.0, view=view0 if known else None)
+        errs = []
+        for k in range(1, 50):
+            view, truth = _panned(angles[k])
+            est = trk.step(synthetic_frame(truth, clutter=True, seed=k % 4), k / 25, view if known else None)
+            errs.append(np.hypot(*(est.pose[:2] - truth[:2])))
+        errors[known] = np.array(errs)
+    assert errors[True].max() < 2.0
+    assert errors[False].mean() > 20.0  # the still-camera prediction falls off the presenter
+
+
+def test_an_unknown_rotation_counts_as_unchanged_until_the_next_known_one():
+    # pan 3° a frame (42 px); between frames 6 and 7 the robot stands still and frame 7's state is
+    # missing (rotation None); frame 8's known rotation must be taken relative to frame 6's
+    angles = [np.radians(-16.0 + 3.0 * min(k, 6) + 3.0 * max(k - 7, 0)) for k in range(13)]
+    view0, pose0 = _panned(angles[0])
+    trk = PersonTracker()
+    trk.init(pose0, 0.0, view=view0)
+    for k in range(1, 13):
+        view, truth = _panned(angles[k])
+        assert 40 < truth[0] < 600  # the presenter stays in the image
+        if k == 7:
+            view = CameraView(view.fx, view.fy, view.cx, view.cy, None)
+        est = trk.step(synthetic_frame(truth, clutter=True, seed=k % 4), k / 25, view)
+        assert np.hypot(*(est.pose[:2] - truth[:2])) < 2.0, k
+
+
+def test_a_zoom_is_followed_from_the_frames_intrinsics():
+    errs = []
+    trk = PersonTracker()
+    view0, pose0 = _panned(0.0, fx=600.0)
+    trk.init(pose0, 0.0, view=view0)
+    for k in range(1, 20):
+        view, truth = _panned(0.0, fx=600.0 * 1.08 ** k)  # 8 % per frame: h 70 → 300 px
+        est = trk.step(synthetic_frame(truth, clutter=True, seed=k % 4), k / 25, view)
+        errs.append(abs(est.pose[2] / truth[2] - 1))
+    assert max(errs) < 0.01

@@ -27,6 +27,7 @@ process noise need not cover a zoom or a pan.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -116,20 +117,20 @@ def camera_homography(prev: CameraView, cur: CameraView) -> np.ndarray:
     return cur.K @ rel @ np.linalg.inv(prev.K)
 
 
-def _apply_h(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    q = pts @ H[:, :2].T + H[:, 2]
-    return q[:, :2] / q[:, 2:3]
-
-
-def _transfer(pose: np.ndarray, H: np.ndarray) -> np.ndarray:
+def _transfer(pose, H) -> list[float]:
+    """s' of s through H (plain floats: this runs 9 times a frame)."""
     x, y, h, th = pose
-    up = np.array([np.sin(th), -np.cos(th)])      # R(θ)·(0, −1): neck point → head top
-    side = np.array([np.cos(th), np.sin(th)])     # the shoulder line's direction
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = H
+    si, co = math.sin(th), math.cos(th)
     eps = 1e-3 * max(h, 1.0)
-    p = np.array([[x, y], [x + h * up[0], y + h * up[1]], [x + eps * side[0], y + eps * side[1]]])
-    q = _apply_h(H, p)
-    d_side = q[2] - q[0]
-    return np.array([q[0, 0], q[0, 1], float(np.hypot(*(q[1] - q[0]))), float(np.arctan2(d_side[1], d_side[0]))])
+    out = []
+    for px, py in ((x, y), (x + h * si, y - h * co), (x + eps * co, y + eps * si)):
+        w = c0 * px + c1 * py + c2
+        if not w > 1e-9:
+            raise ValueError(f"the homography maps ({px:.1f}, {py:.1f}) behind the camera")
+        out.append(((a0 * px + a1 * py + a2) / w, (b0 * px + b1 * py + b2) / w))
+    (x0, y0), (x1, y1), (x2, y2) = out
+    return [x0, y0, math.hypot(x1 - x0, y1 - y0), math.atan2(y2 - y0, x2 - x0)]
 
 
 def transfer_pose(pose: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -143,17 +144,20 @@ def transfer_pose(pose: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarr
     H = np.asarray(H, float)
     if pose.shape != (4,) or H.shape != (3, 3) or not (np.all(np.isfinite(pose)) and np.all(np.isfinite(H))):
         raise ValueError(f"need a finite pose (4,) and homography (3, 3), got {pose.shape} and {H.shape}")
-    out = _transfer(pose, H)
+    s0 = [float(v) for v in pose]
+    Hl = H.tolist()
+    out = _transfer(s0, Hl)
     J = np.empty((4, 4))
-    steps = np.array([1e-3, 1e-3, 1e-3, 1e-5]) * np.array([1.0, 1.0, max(pose[2], 1.0), 1.0])
+    steps = (1e-3, 1e-3, 1e-3 * max(s0[2], 1.0), 1e-5)
     for j in range(4):
-        d = np.zeros(4)
-        d[j] = steps[j]
-        a, b = _transfer(pose + d, H), _transfer(pose - d, H)
-        diff = a - b
-        diff[3] = _wrap(diff[3])
-        J[:, j] = diff / (2 * steps[j])
-    return out, J
+        sp, sm = list(s0), list(s0)
+        sp[j] += steps[j]
+        sm[j] -= steps[j]
+        a, b = _transfer(sp, Hl), _transfer(sm, Hl)
+        for i in range(4):
+            d = a[i] - b[i]
+            J[i, j] = (_wrap(d) if i == 3 else d) / (2 * steps[j])
+    return np.array(out), J
 
 
 class PoseFilter:

@@ -11,7 +11,12 @@ Wraps the pure :class:`~services.person_tracker.tracker.PersonTracker` with Zeno
 * a frame of the wrong size or pixel format is dropped with an ``Event`` (kind ``bad_frame``)
   naming what is wrong — the service keeps running;
 * in lockstep it declares the liveliness token ``keys.lockstep_consumer(name)`` and publishes a
-  ``LockstepAck`` on ``keys.lockstep_ack(name)`` for every frame it received, after its track.
+  ``LockstepAck`` on ``keys.lockstep_ack(name)`` for every frame it received, after its track;
+* known camera motion: every frame's intrinsics (its zoom) and — with ``ego_motion`` (opt-in) — the
+  camera_optical rotation of the robot's ``RobotState`` (``keys.robot_state(robot)``, the state
+  nearest the frame's sim_time within ``state_max_age_s``) go into the tracker's prediction
+  (kalman.camera_homography), so a fast pan or zoom does not throw the contour off the presenter.
+  Without a fresh state for a frame the camera's rotation is taken as unchanged until one comes.
 
 Frames are processed on one worker thread from a one-slot mailbox (keep-latest: when tracking
 falls behind a real-time stream, the older frame is dropped and counted, never queued).
@@ -31,11 +36,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from middleware import keys
 from middleware.config import ConfigError, validate
-from middleware.schemas import Frame, LockstepAck, Track2D, TrackerCommand
+from middleware.schemas import Frame, LockstepAck, RobotState, Track2D, TrackerCommand
 from middleware.service import Service, ServiceConfig, run_main
 
 from .face import FaceBoxMapping, FaceDetector
-from .kalman import PoseFilterSettings
+from .kalman import CameraView, PoseFilterSettings, quat_matrix
 from .omega import OmegaProportions
 from .sources import FrameSource, make_source
 from .tracker import PersonTracker, TrackerSettings
@@ -66,6 +71,10 @@ class Params(BaseModel):
     lost_likelihood: float = Field(0.0, ge=0.0, lt=1.0)  # > 0: tracker itself declares loss below it
     backend: Literal["auto", "numpy", "numba"] = "auto"
     threads: int = Field(1, ge=1)                        # OpenCV threads (face detection)
+    use_intrinsics: bool = True                          # the frames' fx, fy, cx, cy: a zoom is a known input
+    ego_motion: bool = False                             # the robot's reported camera rotation, too (opt-in)
+    robot: str | None = None                             # whose RobotState; default: the robot carrying the camera
+    state_max_age_s: float = Field(0.01, gt=0.0)         # a state this far from the frame's sim_time is not used
 
 
 class TrackerApp:
@@ -86,6 +95,14 @@ class TrackerApp:
                 raise ConfigError(f"invalid config services[{svc.name}].params.camera: no robot carries "
                                   f"camera {params.camera!r}; give width and height explicitly") from None
         self.expected = (int(width), int(height))
+        self.robot = params.robot
+        if self.robot is None and params.ego_motion:
+            try:
+                self.robot = studio.robot_for_camera(params.camera).id
+            except KeyError:  # a camera on no robot (a file, a fixed camera): no ego-motion input
+                self.robot = None
+        self._states: deque[tuple[float, list[float]]] = deque(maxlen=256)  # (sim_time, camera_pose)
+        self._states_lock = threading.Lock()
         self.lockstep = studio.sim.lockstep if params.lockstep is None else params.lockstep
         self.consumer = params.consumer or svc.name
         cv2.setNumThreads(params.threads)
@@ -117,6 +134,8 @@ class TrackerApp:
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
         self.svc.subscribe(keys.tracker_command(self.camera), TrackerCommand, self._on_command)
+        if self.p.ego_motion and self.robot is not None:
+            self.svc.subscribe(keys.robot_state(self.robot), RobotState, self._on_state)
         self._worker = threading.Thread(target=self._work, name=f"tracker-{self.camera}", daemon=True)
         self._worker.start()
         self.source.start(self._on_frame)
@@ -140,6 +159,38 @@ class TrackerApp:
                     self._ack(self._mail.seq)
             self._mail = frame
             self._mail_lock.notify()
+
+    def _on_state(self, st: RobotState, _key: str) -> None:
+        if st.robot != self.robot or len(st.camera_pose) != 7 or not np.all(np.isfinite(st.camera_pose)):
+            self.svc.counters["robot_states_bad"] += 1
+            return
+        with self._states_lock:
+            self._states.append((float(st.sim_time), list(st.camera_pose)))
+
+    def camera_rotation(self, sim_time: float) -> np.ndarray | None:
+        """World-from-camera_optical rotation of the state nearest ``sim_time`` (None: none fresh)."""
+        with self._states_lock:
+            if not self._states:
+                return None
+            t, pose = min(self._states, key=lambda s: abs(s[0] - sim_time))
+        if abs(t - sim_time) > self.p.state_max_age_s:
+            return None
+        try:
+            return quat_matrix(pose[3:])
+        except ValueError:
+            self.svc.counters["robot_states_bad"] += 1
+            return None
+
+    def view(self, frame: Frame) -> CameraView | None:
+        """What is known of the camera of ``frame``: its intrinsics and, if reported, its rotation."""
+        if not self.p.use_intrinsics:
+            return None
+        rot = None
+        if self.p.ego_motion and self.robot:
+            rot = self.camera_rotation(float(frame.sim_time))
+            if rot is None:  # no state near this frame: the rotation counts as unchanged
+                self.svc.counters["robot_states_missing"] += 1
+        return CameraView(float(frame.fx), float(frame.fy), float(frame.cx), float(frame.cy), rot)
 
     def _on_command(self, cmd: TrackerCommand, _key: str) -> None:
         if cmd.camera != self.camera:
@@ -190,6 +241,9 @@ class TrackerApp:
                     f"(services[{self.svc.name}].params.pixel_formats = {list(self.p.pixel_formats)})")
         if (frame.width, frame.height) != (w, h):
             return f"frame size {frame.width}x{frame.height}, expected {w}x{h}"
+        if self.p.use_intrinsics and not (frame.fx > 0 and frame.fy > 0 and np.isfinite(frame.cx)
+                                          and np.isfinite(frame.cy)):
+            return f"intrinsics fx={frame.fx} fy={frame.fy} cx={frame.cx} cy={frame.cy} are not a pinhole camera"
         return None
 
     def _colour(self, frame: Frame) -> np.ndarray:
@@ -198,7 +252,7 @@ class TrackerApp:
             return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
         return img if img.flags.c_contiguous else np.ascontiguousarray(img)
 
-    def _apply_commands(self, image: np.ndarray, t: float) -> None:
+    def _apply_commands(self, image: np.ndarray, t: float, view: CameraView | None = None) -> None:
         while self._commands:
             cmd = self._commands.popleft()
             self.svc.counters["commands"] += 1
@@ -216,7 +270,7 @@ class TrackerApp:
                     self.svc.event("bad_command", f"init needs x, y and h > 0, got x={cmd.x} y={cmd.y} h={cmd.h}",
                                    camera=self.camera)
                     continue
-                self.tracker.init(np.array([cmd.x, cmd.y, cmd.h, cmd.theta or 0.0]), t)
+                self.tracker.init(np.array([cmd.x, cmd.y, cmd.h, cmd.theta or 0.0]), t, view=view)
                 self._redetect_left = 0
                 self.svc.event("reinit", cmd.reason or "init command", camera=self.camera,
                                data={"x": cmd.x, "y": cmd.y, "h": cmd.h})
@@ -249,11 +303,12 @@ class TrackerApp:
         t0 = time.perf_counter()
         image = self._colour(frame)
         t = float(frame.sim_time)
+        view = self.view(frame)
         if self._init_pose is not None:
             ip = list(self._init_pose) + [0.0] * (4 - len(self._init_pose))
-            self.tracker.init(np.array(ip, float), t)
+            self.tracker.init(np.array(ip, float), t, view=view)
             self._init_pose = None
-        self._apply_commands(image, t)
+        self._apply_commands(image, t, view)
         self._frames_seen += 1
         if self._redetect_left > 0:
             self._redetect_left -= 1
@@ -266,7 +321,7 @@ class TrackerApp:
               and self.tracker.status in ("initializing", "lost")
               and self._frames_seen % self.p.redetect_every == 0):
             self._detect(image, frame, t, "auto, " + self.tracker.status)
-        est = self.tracker.step(image, t)
+        est = self.tracker.step(image, t, view)
         vel = est.velocity
         track = Track2D(camera=self.camera, frame_seq=frame.seq, sim_time=frame.sim_time,
                         wall_time=frame.wall_time, x=float(est.pose[0]), y=float(est.pose[1]),

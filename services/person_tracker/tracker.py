@@ -3,7 +3,9 @@
 One frame of the paper's top pipeline (Fig. 4):
 
 1. pre-processing — none: the CCD reads the colour pixels directly (Sec. III-C.1);
-2. prediction — s_t⁻ and P_t⁻ from the Kalman filter (eq. 1, or constant velocity);
+2. prediction — s_t⁻ and P_t⁻ from the Kalman filter (eq. 1, or constant velocity), after the
+   state was carried through the camera's known zoom and turn since the last frame when the
+   frame's :class:`~kalman.CameraView` is given (kalman.camera_homography; an addition);
 3. measurement — CCD fitted from s_t⁻ with the prior covariance P_t⁻ as its initial measurement
    covariance (eqs. 2–8), so the search range along the normals follows the prediction's
    uncertainty; the converged pose s* is the measurement (eq. 9);
@@ -19,6 +21,13 @@ and carried to the next frame; and an *occlusion test* refuses a CCD pose whose 
 below ``occlusion_ratio`` of the reference — a prop or a person in front, or the presenter gone —
 so the filter coasts on its prediction instead of following the occluder.
 
+Known camera motion (an addition): with a :class:`~kalman.CameraView` per frame the state is
+carried through the camera's zoom and turn before the prediction. While the tracker coasts on
+its prediction (the last fit was refused: occluded or lost) only the zoom is applied, unless
+``turn_while_coasting``: a camera that keeps turning while the presenter is hidden is, in a
+studio, usually following her, so her image position is the better guess than a world-still
+presenter (measured: partial_occlusion, where the world-still guess drifts out of the image).
+
 Pure: images and times in, :class:`TrackEstimate` out; no clock, no I/O. Face re-detection
 (Sec. III-B) enters as a list of candidate poses from :mod:`face`.
 
@@ -32,12 +41,12 @@ outside, fewer than ``min_valid_fraction`` of the contour's normals inside, or t
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .ccd import Appearance, CCDModel, CCDParams, ccd_fit, ccd_likelihood
-from .kalman import PoseFilter, PoseFilterSettings
+from .kalman import CameraView, PoseFilter, PoseFilterSettings, camera_homography
 from .omega import OmegaProportions, OmegaShape
 
 __all__ = ["TrackerSettings", "TrackEstimate", "PersonTracker"]
@@ -63,6 +72,7 @@ class TrackerSettings:
     turn_sigma: float = 0.15         # per-frame std-dev of the presenter's turn u = sin²φ; 0: never turn
     occlusion_ratio: float = 0.5     # a fit below this share of the reference likelihood is not taken
     lost_after_frames: int = 25      # this many refused fits in a row: status lost (fitting goes on)
+    turn_while_coasting: bool = False  # apply the camera's known turn also while no fit is taken
 
     def __post_init__(self) -> None:
         if self.contour_points < 8 or self.contour_points % 2:
@@ -108,6 +118,8 @@ class PersonTracker:
         self._holding = False                     # lost out of the image: hold, fit no more
         self._reference_likelihood = 0.0
         self._last: TrackEstimate | None = None
+        self._view: CameraView | None = None      # the camera of the last frame (known motion)
+        self.transfer_failures = 0                # camera motions that could not be applied
 
     # ------------------------------------------------------------------ control
     def start(self) -> None:
@@ -118,9 +130,12 @@ class PersonTracker:
         self.running = False
         self.status = "stopped"
 
-    def init(self, pose: np.ndarray, t: float, sigma: np.ndarray | None = None) -> None:
-        """(Re)initialize at ``pose`` (x, y, h, θ) at time ``t``; std-devs default to the settings'."""
+    def init(self, pose: np.ndarray, t: float, sigma: np.ndarray | None = None,
+             view: CameraView | None = None) -> None:
+        """(Re)initialize at ``pose`` (x, y, h, θ) at time ``t``; std-devs default to the settings'.
+        ``view``: the camera of the frame ``pose`` was seen in (None: that of the next frame)."""
         self.filter.initialize(pose, t, sigma)
+        self._view = view
         self.reference = None  # learnt again on the first frame after (re)initialization
         self.turn = 0.0
         self._refused = 0
@@ -169,9 +184,34 @@ class PersonTracker:
             self.reference = self.reference.blend(self.model.appearance(image, pose, self.turn),
                                                   st.appearance_rate)
 
-    def step(self, image: np.ndarray, t: float) -> TrackEstimate:
-        """Track one (H, W, 3) uint8 frame taken at time ``t`` (seconds)."""
+    def _follow_camera(self, view: CameraView | None) -> None:
+        """Carry the state through the camera's zoom and turn since the last frame (known inputs).
+        An unknown rotation (None) counts as unchanged: the last known one is kept as the
+        reference, so the next known rotation covers the whole turn since then."""
+        prev = self._view
+        if view is not None and view.rotation is None and prev is not None and prev.rotation is not None:
+            view = replace(view, rotation=prev.rotation)
+        if view is not None and prev is not None and self.filter.initialized and not (
+                (prev.fx, prev.fy, prev.cx, prev.cy) == (view.fx, view.fy, view.cx, view.cy)
+                and (prev.rotation is None or view.rotation is None
+                     or np.array_equal(prev.rotation, view.rotation))):
+            if self._refused and not self.settings.turn_while_coasting:
+                # coasting (no fit taken last frame): keep the image position, follow the zoom only
+                H = camera_homography(replace(prev, rotation=None), replace(view, rotation=None))
+            else:
+                H = camera_homography(prev, view)
+            try:
+                self.filter.transfer(H)
+            except ValueError:  # the motion maps the pose to nothing sensible (behind the camera)
+                self.transfer_failures += 1
+        if view is not None:
+            self._view = view
+
+    def step(self, image: np.ndarray, t: float, view: CameraView | None = None) -> TrackEstimate:
+        """Track one (H, W, 3) uint8 frame taken at time ``t`` (seconds) by the camera ``view``
+        (intrinsics and, if known, rotation; None: the camera is taken as unchanged)."""
         st = self.settings
+        self._follow_camera(view)
         if not self.running or not self.filter.initialized:
             status = "stopped" if not self.running else "initializing"
             pose = self.filter.pose if self.filter.initialized else np.zeros(4)
