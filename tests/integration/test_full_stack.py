@@ -77,7 +77,6 @@ def _framed(studio, cam, roi, t0, t1):
     return sum(_inside(roi, m.x, m.y) for m in rows) / len(rows)
 
 
-@pytest.mark.xfail(reason="measured 2026-12-13: cam1 not inside the ROI in >= 90 % of 6-8 s frames after start-up (issue 10 open)", strict=False)
 def test_1_startup_frames_the_presenter(studio, api):
     """Both robots start looking away; the overhead tracker brings each camera onto the presenter."""
     assert studio.wait_until(lambda: bool(studio.active_scene), 60), "no scene on air"
@@ -115,7 +114,6 @@ def test_3_take_next_settles_within_2s(studio, api):
         assert settled is not None and settled - t_take <= 2.0, f"{cam} not settled 2 s after the take"
 
 
-@pytest.mark.xfail(reason="measured 2026-12-13: cam1 not yet inside the overridden ROI 2 s after PUT (issue 10 open)", strict=False)
 def test_4_put_roi_is_applied(studio, api):
     roi = [0.45, 0.30, 0.62, 0.50]
     r = api.put("/cameras/cam1/roi", json={"roi": roi})
@@ -127,7 +125,6 @@ def test_4_put_roi_is_applied(studio, api):
     assert rows and all(_inside(roi, m.x, m.y) for m in rows), "cam1 did not move the presenter into the new ROI"
 
 
-@pytest.mark.xfail(reason="measured 2026-12-13: loss declared later than 3 frames after the flat hides the presenter (issue 7/10 open)", strict=False)
 def test_5_occlusion_loss_handover_reacquire(studio, api):
     """The presenter walks behind the flat: cam1 loses him and re-acquires within 1 s."""
     assert studio.wait_sim_time(27.0, 600)
@@ -153,7 +150,6 @@ def test_5_occlusion_loss_handover_reacquire(studio, api):
     assert {"loss", "handover"} <= kinds or {"loss", "reinit"} <= kinds
 
 
-@pytest.mark.xfail(reason="measured 2026-12-13: cam2 tracking / rx90 standstill not shown after the tracker restart (issue 10 open)", strict=False)
 def test_6_killed_tracker_restarts_robot_holds(studio, api):
     pid = next(p for p, _ in descendants(studio.proc.pid).items()
                if "tracker_cam2" in open(f"/proc/{p}/cmdline").read().replace("\0", " "))
@@ -161,13 +157,22 @@ def test_6_killed_tracker_restarts_robot_holds(studio, api):
     os.kill(pid, signal.SIGKILL)
     assert studio.wait_until(lambda: any(e.msg.kind == "restart" and "tracker_cam2" in e.msg.reason
                                          for e in studio.events), 30), studio.log_tail()
-    assert studio.wait_until(lambda: any(r.msg.status == "tracking" and r.wall > time.time() - 1
-                                         for r in studio.track2d["cam2"][-5:]), 60), "cam2 never tracked again"
-    t_back = next(r.msg.sim_time for r in studio.track2d["cam2"] if r.msg.sim_time > t_kill + 0.5
-                  and r.msg.status == "tracking")
-    # while the tracker was down (after the watchdog's deceleration), rx90 stood still
+    def back():  # the restarted tracker's first tracking estimate, past the watchdog's deceleration
+        return next((r.msg.sim_time for r in studio.track2d["cam2"] if r.msg.sim_time > t_kill + 0.5
+                     and r.msg.status == "tracking"), None)
+
+    assert studio.wait_until(back, 90), "cam2 never tracked again"
+    t_back = back()
+    # no track while the tracker was down: the controller's watchdog decelerated rx90 and held it
+    # (in lockstep the sim waits for the restarted consumer, so the outage is short in sim time)
+    gap = [r.msg.sim_time for r in studio.track2d["cam2"] if t_kill < r.msg.sim_time < t_back]
     still = [r.msg for r in studio.robot_state["rx90"] if t_kill + 0.6 <= r.msg.sim_time <= t_back - 0.1]
-    assert all(np.max(np.abs(s.qd)) < 1e-3 for s in still)
+    moving = [(round(s.sim_time, 3), float(np.max(np.abs(s.qd)))) for s in still if np.max(np.abs(s.qd)) >= 1e-3]
+    assert not moving, f"rx90 moved while cam2 was not tracking ({t_kill:.2f}-{t_back:.2f} s): {moving[:5]}"
+    assert studio.wait_until(lambda: any(r.msg.status == "tracking" and r.wall > time.time() - 1
+                                         for r in studio.track2d["cam2"][-5:]), 30), "cam2 not tracking now"
+    print(f"step 6: killed at {t_kill:.2f} s sim, tracking again at {t_back:.2f} s, {len(gap)} tracks between, "
+          f"{len(still)} rx90 states checked still")
 
 
 def test_7_router_restart_services_reconnect(studio, api):
@@ -181,7 +186,6 @@ def test_7_router_restart_services_reconnect(studio, api):
     assert time.monotonic() - t0 <= 5.0 + 1.0, "services took longer than 5 s to reconnect"
 
 
-@pytest.mark.xfail(reason="measured 2026-12-13: no rx160l states recorded after the e-stop in lockstep (issue 10 open)", strict=False)
 def test_8_estop_stops_and_takes_conflict_until_reset(studio, api):
     assert api.post("/robots/rx160l/estop", json={"reason": "integration"}).status_code == 202
     t0 = studio.sim_time
