@@ -244,7 +244,7 @@ class StudioRun(_Recording):
         for s in services:
             if s["kind"] == "sim":
                 p = s["params"]
-                for k in ("truth_cameras", "overhead_every"):  # the demo's economies: a bench needs it all
+                for k in ("truth_cameras", "overhead_every", "realtime_factor"):  # the demo's economies
                     if k not in self.params.get(s["name"], {}):
                         p.pop(k, None)
                 if self.frames is not None:

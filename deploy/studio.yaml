@@ -52,7 +52,10 @@ sim: {scenario: demo_show, lockstep: false, renderer: auto, seed: 0, loop: true}
 api: {host: 127.0.0.1, port: 8000}
 
 services:
-  - {name: sim, kind: sim, params: {truth_cameras: [], overhead_every: 2}}  # real time on 2 cores: no per-camera truth renders, overhead pair at 12.5 fps
+  # real-time mode at half speed: the 2-core reference box renders ~4 TV frames per wall second, so
+  # the studio clock (trackers, controllers, watchdog) sees ~8 fps; no per-camera truth renders,
+  # the overhead pair every 2nd frame. On a faster box set realtime_factor: 1.0.
+  - {name: sim, kind: sim, params: {truth_cameras: [], overhead_every: 2, realtime_factor: 0.5}}
   - {name: tracker_cam1, kind: person_tracker, params: {camera: cam1}}
   - {name: tracker_cam2, kind: person_tracker, params: {camera: cam2}}
   - {name: overhead, kind: overhead_tracker, params: {learn_at: [0.0, 0.5, 0.0]}}  # where the presenter opens the show
