@@ -163,16 +163,22 @@ def test_6_killed_tracker_restarts_robot_holds(studio, api):
 
     assert studio.wait_until(back, 90), "cam2 never tracked again"
     t_back = back()
-    # no track while the tracker was down: the controller's watchdog decelerated rx90 and held it
-    # (in lockstep the sim waits for the restarted consumer, so the outage is short in sim time)
-    gap = [r.msg.sim_time for r in studio.track2d["cam2"] if t_kill < r.msg.sim_time < t_back]
-    still = [r.msg for r in studio.robot_state["rx90"] if t_kill + 0.6 <= r.msg.sim_time <= t_back - 0.1]
+    # while cam2 had no tracking estimate the controller's watchdog (300 ms) decelerated rx90 and held
+    # it. In lockstep the sim waits for a restarting consumer, so the outage is short in sim time.
+    t_last = max((r.msg.sim_time for r in studio.track2d["cam2"] if r.msg.sim_time <= t_kill
+                  and r.msg.status == "tracking"), default=t_kill)
+    holding = [c.msg.sim_time for c in studio.controller_state.get("rx90", [])
+               if t_last <= c.msg.sim_time <= t_back and c.msg.watchdog == "holding"]
+    if t_back - t_last > 0.3 + 0.1:
+        assert holding, f"cam2 not tracking {t_last:.2f}-{t_back:.2f} s but the rx90 watchdog never held"
+    still = [r.msg for r in studio.robot_state["rx90"]
+             if holding and holding[0] + 0.1 <= r.msg.sim_time <= t_back - 1 / 25]
     moving = [(round(s.sim_time, 3), float(np.max(np.abs(s.qd)))) for s in still if np.max(np.abs(s.qd)) >= 1e-3]
-    assert not moving, f"rx90 moved while cam2 was not tracking ({t_kill:.2f}-{t_back:.2f} s): {moving[:5]}"
+    assert not moving, f"rx90 moved while its watchdog held ({t_last:.2f}-{t_back:.2f} s): {moving[:5]}"
     assert studio.wait_until(lambda: any(r.msg.status == "tracking" and r.wall > time.time() - 1
                                          for r in studio.track2d["cam2"][-5:]), 30), "cam2 not tracking now"
-    print(f"step 6: killed at {t_kill:.2f} s sim, tracking again at {t_back:.2f} s, {len(gap)} tracks between, "
-          f"{len(still)} rx90 states checked still")
+    print(f"step 6: killed at {t_kill:.2f} s sim, last tracking {t_last:.2f} s, tracking again {t_back:.2f} s, "
+          f"watchdog holding from {holding[0] if holding else None}, {len(still)} rx90 states checked still")
 
 
 def test_7_router_restart_services_reconnect(studio, api):
