@@ -269,13 +269,16 @@ def request_or_none(session, **kw):
     return schemas.decode(schemas.RundownReply, replies[0].ok.payload.to_bytes()) if replies else None
 
 
-@pytest.mark.parametrize("restarts, expect_scene", [("0", "centre"), ("1", "right_third")])
+@pytest.mark.parametrize("restarts, expect_scene", [("0", "centre"), ("1", "right_third"), (None, "right_third")])
 def test_at_start_top_plays_from_the_top_unless_the_launcher_restarted_it(
         endpoint, client, studio_cfg, tmp_path, monkeypatch, restarts, expect_scene):
     rs, stop = start_service(endpoint, studio_cfg, tmp_path)
     taken = request(client, action="take", take="scene", scene_id="right_third").active
     stop()
-    monkeypatch.setenv("STUDIO_RESTARTS", restarts)  # what the launcher sets: 0 at `studio up`, n after faults
+    if restarts is None:  # started by systemd or by hand: resumes
+        monkeypatch.delenv("STUDIO_RESTARTS", raising=False)
+    else:  # what the launcher sets: 0 at `studio up`, n after n restarts
+        monkeypatch.setenv("STUDIO_RESTARTS", restarts)
     active = Collect(client, keys.ACTIVE_SCENE, schemas.ActiveScene)
     rs, stop = start_service(endpoint, studio_cfg, tmp_path, at_start="top")
     try:

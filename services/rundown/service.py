@@ -49,17 +49,16 @@ class Params(BaseModel):
     state_period_s: float = Field(1.0, gt=0.0, le=60.0)
     take_first: bool = False  # at start, with nothing on air: take the loaded run-down's first scene
     # at `studio up`: "resume" the stored on-air scene (a studio restarted mid-show), or take the
-    # loaded run-down's first scene, the "top" (the demo). A restart of this service by the launcher after a
-    # fault (STUDIO_RESTARTS > 0) always resumes, so a crash never restarts the show.
+    # loaded run-down's first scene, the "top" (the demo). Only the launcher's first start of this
+    # service (STUDIO_RESTARTS=0) plays from the top: a restart after a fault, or a start by systemd
+    # or by hand, resumes, so a crash never restarts the show.
     at_start: Literal["resume", "top"] = "resume"
 
 
-def restarted_by_launcher() -> bool:
-    """True when the launcher restarted this process after a fault (it sets STUDIO_RESTARTS)."""
-    try:
-        return int(os.environ.get("STUDIO_RESTARTS", "0")) > 0
-    except ValueError:
-        return False
+def started_by_studio_up() -> bool:
+    """True for the launcher's first start of this process (it sets STUDIO_RESTARTS=0; n after n
+    restarts). Started any other way — systemd, by hand, a test — it is not: such a start resumes."""
+    return os.environ.get("STUDIO_RESTARTS") == "0"
 
 
 def _reply(code: str, reason: str = "", **kw) -> schemas.RundownReply:
@@ -107,7 +106,7 @@ class RundownService:
         if rd is not None:
             self.sch.load(rd, now)
         active = st.on_air()
-        from_top = self.params.at_start == "top" and not restarted_by_launcher()
+        from_top = self.params.at_start == "top" and started_by_studio_up()
         if active is not None and from_top:
             log.info("at_start top: %s (take %d) was on air; starting the show from the top",
                      active.scene_id, active.take_id)
