@@ -188,3 +188,39 @@ def test_likelihood_falls_with_occlusion_of_the_contour():
     occluded[:, 320:] = (120, 120, 120)  # a prop hides the image-right half of the presenter
     half = ccd_likelihood(model, occluded, truth)[0]
     assert 0.3 * full < half < 0.75 * full
+
+
+
+def other_person_frame(pose, *, rim=0.08, seed=0):
+    """Someone else exactly where the presenter stands: the same outline, a rim of ``rim``·h in the
+    presenter's colour (all the edge score sees, like the distractor's dark hair where hers is),
+    and a different (red) inside."""
+    img = synthetic_frame(pose, seed=seed)
+    k = int(2 * rim * pose[2]) | 1
+    inner = cv2.erode((render_mask(None, pose, SIZE) > 0.5).astype(np.uint8), np.ones((k, k), np.uint8))
+    img[inner > 0] = (170, 50, 40)
+    return img
+
+
+def test_likelihood_falls_when_another_person_fills_the_outline_but_not_with_shading():
+    """Interior appearance (ccd_likelihood): the same outline filled by someone else's colours
+    scores < 10 % of the presenter's, while the edge score alone stays where it was; a 15 % darker
+    presenter (shading) keeps ≥ 60 %."""
+    pose = np.array([320.0, 280.0, 110.0, 0.0])
+    model = CCDModel(OmegaShape.build())
+    presenter = synthetic_frame(pose, seed=1)
+    ref = model.appearance(presenter, pose)
+    assert ref.interior is not None and ref.interior.shape == (len(model.cells), 3)
+    p_ref = ccd_likelihood(model, presenter, pose, ref)[0]
+    assert p_ref > 0.5
+    other = other_person_frame(pose, seed=2)
+    edge_ref = ccd_likelihood(model, presenter, pose, ref, interior=False)[0]
+    assert ccd_likelihood(model, other, pose, ref, interior=False)[0] > 0.9 * edge_ref
+    assert ccd_likelihood(model, other, pose, ref)[0] < 0.1 * p_ref
+    shaded = synthetic_frame(pose, fg=(34, 60, 136), seed=3)         # the presenter, 15 % darker
+    assert ccd_likelihood(model, shaded, pose, ref)[0] >= 0.6 * p_ref
+    # without a learnt interior the score is the edge score alone
+    assert ccd_likelihood(model, other, pose, ref.with_interior(None))[0] == pytest.approx(
+        ccd_likelihood(model, other, pose, ref, interior=False)[0])
+    with pytest.raises(ValueError, match="interior_chroma_sd"):
+        CCDParams(interior_chroma_sd=0.0)

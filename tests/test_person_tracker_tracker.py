@@ -11,7 +11,7 @@ from services.person_tracker.face import FaceBoxMapping, FaceDetector, face_to_p
 from services.person_tracker.kalman import CameraView, PoseFilterSettings
 from services.person_tracker.omega import OmegaShape, render_mask
 from services.person_tracker.tracker import PersonTracker, TrackerSettings
-from tests.test_person_tracker_ccd import SIZE, synthetic_frame
+from tests.test_person_tracker_ccd import SIZE, other_person_frame, synthetic_frame
 
 
 def walk(k: int) -> np.ndarray:
@@ -207,3 +207,35 @@ def test_a_zoom_is_followed_from_the_frames_intrinsics():
         est = trk.step(synthetic_frame(truth, clutter=True, seed=k % 4), k / 25, view)
         errs.append(abs(est.pose[2] / truth[2] - 1))
     assert max(errs) < 0.01
+
+
+def _loss_ratio(trk: PersonTracker, frames) -> list[float]:
+    """P(z | s̄) per frame over the first frame's, as the handover's loss test sees it."""
+    out = []
+    for k, img in enumerate(frames):
+        out.append(trk.step(img, k / 25.0).likelihood)
+    return [p / out[0] for p in out]
+
+
+def test_published_likelihood_drops_when_another_person_takes_the_presenters_place():
+    """A different person standing exactly where the presenter stood (same outline): P(z | s̄) falls
+    below 10 % of the presenter's on the first such frame although the fit still finds an outline,
+    while a slow light change (30 % over 2 s) keeps it ≥ 60 % (the interior reference adapts)."""
+    pose = np.array([320.0, 280.0, 110.0, 0.0])
+    blue = np.array([40.0, 70.0, 160.0])
+    trk = PersonTracker()
+    trk.init(pose, 0.0)
+    frames = [synthetic_frame(pose, fg=tuple(blue), seed=k) for k in range(10)]
+    frames += [other_person_frame(pose, seed=10 + k) for k in range(3)]
+    ratio = _loss_ratio(trk, frames)
+    assert min(ratio[:10]) > 0.9
+    assert ratio[10] < 0.1
+    assert trk.status == "tracking" and trk._last.accepted  # an outline is still there: fits are taken
+    assert np.hypot(*(trk.pose[:2] - pose[:2])) < 0.05 * pose[2]  # the fit itself is unchanged
+
+    trk = PersonTracker()
+    trk.init(pose, 0.0)
+    dim = [synthetic_frame(pose, fg=tuple(blue * (1.0 - 0.3 * min(k, 50) / 50)),
+                           bg=tuple(np.array([60.0, 170.0, 70.0]) * (1.0 - 0.3 * min(k, 50) / 50)), seed=k)
+           for k in range(60)]
+    assert min(_loss_ratio(trk, dim)) >= 0.6

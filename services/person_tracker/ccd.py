@@ -46,7 +46,14 @@ Departures from the paper, each for a stated reason:
   s = (x, y, h, θ). A fixed frontal omega under a 45° view biases h by 5–10 %.
 
 The likelihood of a pose (published with every track, used by loss detection, Sec. III-E) is
-defined from the same residuals, see :func:`ccd_likelihood`.
+defined from the same residuals, see :func:`ccd_likelihood`, times an *interior appearance*
+match A(s) of the colours inside the omega against the presenter's, learnt with the
+:class:`Appearance` — the paper's colour likelihood of the overhead tracker (Sec. III-D,
+eqs. 11–12) brought to the camera tracker, per cell of a 0.2·h grid instead of one histogram.
+Why (a departure: the paper's camera tracker has no such term): a person walking in front has an
+outline of his own exactly where the presenter's is, so the edge score alone stayed at 60–90 %
+of its reference (issue 7, recorded distractor_crossing); A(s) falls to 0.1–0.3 there. The fit
+does not use A(s).
 """
 from __future__ import annotations
 
@@ -96,6 +103,10 @@ class CCDParams:
     likelihood_l_h: float = 0.08     # sampling distance of the likelihood, fraction of h
     likelihood_blur_lambda: float = 0.4  # λ of eq. 3 for the likelihood: wider, so only an outline
     #                                   that separates the same two colours over a stretch scores
+    likelihood_appearance_weight: float = 0.25  # β of the likelihood's presenter side (see ccd_likelihood)
+    interior_cell: float = 0.2       # side of the interior cells (fraction of h), see ccd_likelihood
+    interior_chroma_sd: float = 0.04  # τ_c: chromaticity tolerance of an interior cell
+    interior_intensity_sd: float = 0.4  # τ_i: log-intensity tolerance of an interior cell
 
     def __post_init__(self) -> None:
         checks = {
@@ -119,6 +130,10 @@ class CCDParams:
             "appearance_outlier": self.appearance_outlier > 0,
             "likelihood_l_h": self.likelihood_l_h > 0,
             "likelihood_blur_lambda": self.likelihood_blur_lambda > 0,
+            "likelihood_appearance_weight": 0 <= self.likelihood_appearance_weight <= 1,
+            "interior_cell": 0.05 <= self.interior_cell <= 0.5,
+            "interior_chroma_sd": self.interior_chroma_sd > 0,
+            "interior_intensity_sd": self.interior_intensity_sd > 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -137,15 +152,26 @@ class CCDResult:
 
 @dataclass(frozen=True)
 class Appearance:
-    """Reference foreground (presenter-side) statistics per contour point: Ī^F (K, 3), R̄^F (K, 6)."""
+    """Reference foreground (presenter-side) statistics per contour point: Ī^F (K, 3), R̄^F (K, 6);
+    and the mean colours (C, 3) of the cells inside the omega (:meth:`CCDModel.interior`), None
+    when not learnt."""
 
     mean: np.ndarray
     cov: np.ndarray
+    interior: np.ndarray | None = None
 
-    def blend(self, other: "Appearance", rate: float) -> "Appearance":
-        """(1 − rate)·self + rate·other: the slow adaptation to a turning presenter or new light."""
+    def blend(self, other: "Appearance", rate: float, interior_rate: float | None = None) -> "Appearance":
+        """(1 − rate)·self + rate·other: the slow adaptation to a turning presenter or new light.
+        The interior cells blend at ``interior_rate`` (default ``rate``; 0 keeps them)."""
+        ri = rate if interior_rate is None else interior_rate
+        interior = self.interior
+        if interior is not None and other.interior is not None:
+            interior = (1 - ri) * interior + ri * other.interior
         return Appearance(mean=(1 - rate) * self.mean + rate * other.mean,
-                          cov=(1 - rate) * self.cov + rate * other.cov)
+                          cov=(1 - rate) * self.cov + rate * other.cov, interior=interior)
+
+    def with_interior(self, interior: np.ndarray | None) -> "Appearance":
+        return Appearance(mean=self.mean, cov=self.cov, interior=interior)
 
 
 _NO_REF_MEAN = np.zeros((0, 3))
@@ -181,6 +207,7 @@ class CCDModel:
         self.blur_r = float(np.exp(-p.blur_lambda))
         self.blur_lik = np.exp(-p.likelihood_blur_lambda * np.abs(idx[:, None] - idx[None, :]))
         self.blur_lik_r = float(np.exp(-p.likelihood_blur_lambda))
+        self.cells, self.cell_offsets = _interior_cells(shape, p.interior_cell)
 
     # ------------------------------------------------------------------ geometry
     def search_distance(self, pose: np.ndarray, qn: np.ndarray, sigma_pose: np.ndarray) -> np.ndarray:
@@ -217,10 +244,11 @@ class CCDModel:
         cov[..., _DIAG] += self.params.colour_floor
         return mean, cov
 
-    def _anchor(self, mean: np.ndarray, cov: np.ndarray, ref: Appearance | None) -> None:
+    def _anchor(self, mean: np.ndarray, cov: np.ndarray, ref: Appearance | None,
+                weight: float | None = None) -> None:
         """Blend the foreground side with the reference appearance (in place), like eq. 5 mixes sides."""
         if ref is not None:
-            b = self.params.appearance_weight
+            b = self.params.appearance_weight if weight is None else weight
             mean[:, 1] = (1 - b) * mean[:, 1] + b * ref.mean
             cov[:, 1] = (1 - b) * cov[:, 1] + b * ref.cov
 
@@ -259,7 +287,7 @@ class CCDModel:
         colours, valid = self.sample(image, pts, nrm, L)
         sums = self.statistics(colours, valid, self.blur_lik)
         mean, cov = self.moments(sums)
-        self._anchor(mean, cov, ref)
+        self._anchor(mean, cov, ref, self.params.likelihood_appearance_weight)
         fg = self.fg[None, :, None]
         side_mean = np.where(fg, mean[:, 1][:, None, :], mean[:, 0][:, None, :])
         side_cov = np.where(fg, cov[:, 1][:, None, :], cov[:, 0][:, None, :])
@@ -275,12 +303,12 @@ class CCDModel:
         return np.where(wsum > 0, (w * (ll - ll0)).sum(1) / np.maximum(wsum, 1e-12), 0.0)
 
     # ------------------------------------------------------------------ dispatch
-    def _ref_args(self, ref: Appearance | None):
+    def _ref_args(self, ref: Appearance | None, weight: float | None = None):
         if ref is None:
             return _NO_REF_MEAN, _NO_REF_COV, 0.0
         if ref.mean.shape != (self.shape.size, 3) or ref.cov.shape != (self.shape.size, 6):
             raise ValueError(f"appearance for {ref.mean.shape[0]} contour points, the shape has {self.shape.size}")
-        return ref.mean, ref.cov, float(self.params.appearance_weight)
+        return ref.mean, ref.cov, float(self.params.appearance_weight if weight is None else weight)
 
     def normal_equations(self, image: np.ndarray, pose: np.ndarray, sigma_pose: np.ndarray,
                          ref: Appearance | None = None, turn: float = 0.0, fit_turn: bool = False):
@@ -304,7 +332,8 @@ class CCDModel:
         pts, nrm = pose_contour(self.shape, pose, turn)
         if self.backend == "numba":
             return _nb_point_llr(image, pts, nrm, L, self.dbar, self.w, self.blur_lik_r,
-                                 self.params.colour_floor, *self._ref_args(ref))
+                                 self.params.colour_floor,
+                                 *self._ref_args(ref, self.params.likelihood_appearance_weight))
         return self._point_llr_numpy(image, pts, nrm, L, ref)
 
     def appearance(self, image: np.ndarray, pose: np.ndarray, turn: float = 0.0) -> Appearance:
@@ -319,7 +348,64 @@ class CCDModel:
             colours, valid = self.sample(image, pts, nrm, L)
             m, c = self.moments(self.statistics(colours, valid))
             mean, cov = m[:, 1].copy(), c[:, 1].copy()
-        return Appearance(mean=mean, cov=cov)
+        return Appearance(mean=mean, cov=cov, interior=self.interior(image, pose)[0])
+
+    def interior(self, image: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean colours (C, 3) of the interior cells at ``pose`` (3×3 bilinear samples each) and
+        whether each cell lies inside the image (C,)."""
+        x, y, h, th = (float(v) for v in pose[:4])
+        c, s = np.cos(th), np.sin(th)
+        pts = (self.cells[:, None, :] + self.cell_offsets[None]).reshape(-1, 2)
+        xy = np.array([x, y]) + h * pts @ np.array([[c, s], [-s, c]])
+        colours, ok = bilinear(image, xy)
+        n = len(self.cells)
+        return colours.reshape(n, -1, 3).mean(1), ok.reshape(n, -1).all(1)
+
+    def interior_match(self, image: np.ndarray, pose: np.ndarray, ref: Appearance | None) -> float:
+        """A(s) ∈ [0, 1]: how well the colours inside the omega at ``pose`` match the reference's
+        interior cells (see ccd_likelihood); 1 without a learnt interior, 0 with no cell in the image."""
+        if ref is None or ref.interior is None:
+            return 1.0
+        if ref.interior.shape != self.cells.shape[:1] + (3,):
+            raise ValueError(f"interior appearance for {ref.interior.shape[0]} cells, the model has {len(self.cells)}")
+        cur, ok = self.interior(image, pose)
+        if not ok.any():
+            return 0.0
+        p = self.params
+        (cc, ic), (cr, ir) = _chroma(cur[ok]), _chroma(ref.interior[ok])
+        d2 = ((cc - cr) ** 2).sum(1) / p.interior_chroma_sd ** 2 + (ic - ir) ** 2 / p.interior_intensity_sd ** 2
+        return float(np.exp(-0.5 * d2).mean())
+
+
+def _chroma(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Chromaticity (first two channels over the sum) and log intensity of (N, 3) colours; the
+    offset 30 keeps dark pixels' chromaticity from exploding."""
+    total = colours.sum(1, keepdims=True) + 30.0
+    return colours[:, :2] / total, np.log(total[:, 0])
+
+
+def _interior_cells(shape: OmegaShape, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (C, 2) of a square grid of ``cell``-sized cells (model units of h) inside the omega
+    closed by the line 0.3 h below the neck point, and the 3×3 sample offsets within a cell."""
+    pts = shape.points
+    bottom = float(pts[:, 1].max())
+    poly = np.vstack([pts, [[pts[-1, 0], bottom], [pts[0, 0], bottom]]])
+    xs = np.arange(pts[:, 0].min() + cell / 2, pts[:, 0].max(), cell)
+    ys = np.arange(pts[:, 1].min() + cell / 2, bottom, cell)
+    grid = np.array([(a, b) for b in ys for a in xs])
+    inside = _in_polygon(grid, poly)
+    sub = (np.arange(3) - 1) * cell / 3
+    offsets = np.array([(a, b) for b in sub for a in sub])
+    return grid[inside], offsets
+
+
+def _in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even–odd rule point-in-polygon test of (N, 2) points against a closed (M, 2) polygon."""
+    x, y = pts[:, 0:1], pts[:, 1:2]
+    x0, y0 = poly[:, 0], poly[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    cross = ((y0 > y) != (y1 > y)) & (x < (x1 - x0) * (y - y0) / np.where(y1 == y0, 1e-12, y1 - y0) + x0)
+    return cross.sum(1) % 2 == 1
 
 
 def bilinear(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -834,7 +920,8 @@ def ccd_fit(model: CCDModel, image: np.ndarray, pose0: np.ndarray, cov0: np.ndar
 
 
 def ccd_likelihood(model: CCDModel, image: np.ndarray, pose: np.ndarray,
-                   reference: Appearance | None = None, turn: float = 0.0) -> tuple[float, np.ndarray]:
+                   reference: Appearance | None = None, turn: float = 0.0,
+                   interior: bool = True) -> tuple[float, np.ndarray]:
     """P(z | s): how much better the omega contour at ``pose`` explains the pixels than no contour.
 
     At ``pose`` the samples along each normal (distance L = likelihood_l_h · h, statistics blurred
@@ -851,8 +938,28 @@ def ccd_likelihood(model: CCDModel, image: np.ndarray, pose: np.ndarray,
     image size or the number of contour points.
 
     With a ``reference`` appearance, the presenter side's statistics are blended with it as in
-    the fit (β = appearance_weight), so an outline that separates two colours of which neither is
-    the presenter's (clutter, another person) scores low too. ``turn`` poses the turned shape.
+    the fit (β = ``likelihood_appearance_weight``), so an outline that separates two colours of
+    which neither is the presenter's (clutter, another person) scores low too. ``turn`` poses
+    the turned shape.
+
+    *Interior appearance* (with a reference that holds interior cells, and ``interior``): the edge
+    score is multiplied by A(s) = mean over the C interior cells c inside the image of
+    exp(−½ d_c²), d_c² = |χ_c − χ_c*|² / τ_c² + (log ι_c − log ι_c*)² / τ_i², where χ is the
+    cell's chromaticity (r, g)/(r + g + b + 30), ι = r + g + b + 30 its intensity and * the
+    reference learnt with the appearance. This is the paper's colour likelihood of the overhead
+    tracker (Sec. III-D, eqs. 11–12: the colours inside the projected shape compared with a
+    reference, P ∝ exp(−distance / λ)) brought to the camera tracker, departing from it in two
+    ways: (1) the comparison is per cell of a 0.2·h grid in the omega's own frame instead of one
+    H–S histogram — measured, a histogram of the omega interior barely changes when another person
+    walks in front (Bhattacharyya B² 0.08–0.16 at visible fraction < 0.35 on distractor_crossing,
+    against up to 0.10 on the unoccluded walks), because hair and skin of two people share bins;
+    a cell compares the presenter's face with the other's back of the head, her shirt with his;
+    (2) chromaticity and log intensity with separate tolerances instead of hue and saturation, so
+    the shading of a walking presenter (intensity) costs less than a different colour. Why: an
+    occluding person's outline sits where the presenter's is, and the edge score alone stays at
+    60–90 % of its reference (issue 7, distractor_crossing). ``interior=False`` gives the edge
+    score alone (the tracker's occlusion test and appearance gate use it, so the fit is
+    unchanged).
 
     Returns (likelihood, per-point LLR (K,)).
     """
@@ -860,5 +967,7 @@ def ccd_likelihood(model: CCDModel, image: np.ndarray, pose: np.ndarray,
     pose = np.asarray(pose, dtype=float)
     L = np.full(model.shape.size, max(p.l_min_px, p.likelihood_l_h * float(pose[2])))
     llr = model.point_llr(image, pose, L, reference, turn)
-    score = 1.0 - np.exp(-np.maximum(llr, 0.0))
-    return float(score.mean()), llr
+    score = float((1.0 - np.exp(-np.maximum(llr, 0.0))).mean())
+    if interior:
+        score *= model.interior_match(image, pose, reference)
+    return score, llr

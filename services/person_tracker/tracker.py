@@ -11,7 +11,14 @@ One frame of the paper's top pipeline (Fig. 4):
    uncertainty; the converged pose s* is the measurement (eq. 9);
 4. correction — the Kalman update with s*, giving the estimate s̄_t;
 5. the likelihood P(z | s̄_t) of the estimate, :func:`ccd.ccd_likelihood`, published with every
-   track for the loss test of Sec. III-E.
+   track for the loss test of Sec. III-E: the edge score times the interior colour match A(s̄)
+   (``interior_appearance``; an addition, see ccd.py). The occlusion test and the gate of the
+   contour appearance's adaptation below use the edge score alone, so the fit is as without A.
+   The reference's interior cells adapt faster than the contour statistics (``interior_rate``
+   0.2 per frame, while A ≥ ``interior_gate``): a presenter turning or walking through changing
+   light over a second is followed, another person stepping in within 2–3 frames is not
+   (measured on the recordings: P/P_ref < 0.1 one frame after the visible fraction fell below 0.3
+   on distractor_crossing, ≥ 0.2 on the unoccluded walks).
 
 Additions to the paper's pipeline (each measured on the simulator's scenarios, see ccd.py):
 the presenter's appearance along the contour is learnt on the first frame after every
@@ -73,6 +80,9 @@ class TrackerSettings:
     occlusion_ratio: float = 0.5     # a fit below this share of the reference likelihood is not taken
     lost_after_frames: int = 25      # this many refused fits in a row: status lost (fitting goes on)
     turn_while_coasting: bool = False  # apply the camera's known turn also while no fit is taken
+    interior_appearance: bool = True  # the published P(z | s̄) includes the interior colour match A(s)
+    interior_rate: float = 0.2       # per-frame adaptation of the reference's interior cells …
+    interior_gate: float = 0.3       # … only while A(s̄) ≥ this and the fit was not refused
 
     def __post_init__(self) -> None:
         if self.contour_points < 8 or self.contour_points % 2:
@@ -83,6 +93,8 @@ class TrackerSettings:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if not 0 <= self.appearance_rate <= 1 or not 0 <= self.appearance_gate <= 1:
             raise ValueError("appearance_rate and appearance_gate must be in [0, 1]")
+        if not 0 <= self.interior_rate <= 1 or not 0 <= self.interior_gate <= 1:
+            raise ValueError("interior_rate and interior_gate must be in [0, 1]")
         if not 0 <= self.min_valid_fraction <= 1 or not 0 <= self.lost_likelihood < 1:
             raise ValueError("min_valid_fraction must be in [0, 1] and lost_likelihood in [0, 1)")
 
@@ -171,18 +183,35 @@ class PersonTracker:
         return -m <= x <= W + m and -m <= y <= H + m
 
     def likelihood(self, image: np.ndarray, pose: np.ndarray) -> float:
-        ref = self.reference if self.settings.likelihood_uses_appearance else None
-        return ccd_likelihood(self.model, image, pose, ref, self.turn)[0]
+        """The published P(z | s̄): the edge score times the interior colour match (ccd_likelihood)."""
+        edge, match = self._likelihoods(image, pose)
+        return edge * match
 
-    def _learn_appearance(self, image: np.ndarray, pose: np.ndarray, lik: float) -> None:
+    def _likelihoods(self, image: np.ndarray, pose: np.ndarray) -> tuple[float, float]:
+        """(edge score, interior match A) at ``pose``; A = 1 when not used or not learnt."""
+        st = self.settings
+        ref = self.reference if st.likelihood_uses_appearance else None
+        edge = ccd_likelihood(self.model, image, pose, ref, self.turn, interior=False)[0]
+        match = self.model.interior_match(image, pose, ref) if st.interior_appearance else 1.0
+        return edge, match
+
+    def _learn_appearance(self, image: np.ndarray, pose: np.ndarray, lik: float, match: float = 1.0) -> None:
+        """Learn (first frame) or adapt the reference. ``lik`` is the *edge* score: the contour
+        statistics adapt as before the interior term existed (they feed the fit); the interior
+        cells adapt faster (``interior_rate``), while their match A stays ≥ ``interior_gate`` —
+        a turn over a second is followed, a person stepping in within a few frames is not."""
         st = self.settings
         if self.reference is None:
             self.reference = self.model.appearance(image, pose, self.turn)
             self._reference_likelihood = lik
-        elif (st.appearance_rate > 0 and not self.occluded
-              and lik >= st.appearance_gate * self._reference_likelihood):
+            return
+        band = (st.appearance_rate > 0 and not self.occluded
+                and lik >= st.appearance_gate * self._reference_likelihood)
+        inner = st.interior_rate > 0 and not self.occluded and match >= st.interior_gate
+        if band or inner:
             self.reference = self.reference.blend(self.model.appearance(image, pose, self.turn),
-                                                  st.appearance_rate)
+                                                  st.appearance_rate if band else 0.0,
+                                                  st.interior_rate if inner else 0.0)
 
     def _follow_camera(self, view: CameraView | None) -> None:
         """Carry the state through the camera's zoom and turn since the last frame (known inputs).
@@ -242,7 +271,7 @@ class PersonTracker:
             seen = True
             if self.reference is not None and st.occlusion_ratio > 0:
                 ref = self.reference if st.likelihood_uses_appearance else None
-                lik_z = ccd_likelihood(self.model, image, z, ref, res.turn)[0]
+                lik_z = ccd_likelihood(self.model, image, z, ref, res.turn, interior=False)[0]
                 seen = lik_z >= st.occlusion_ratio * self._reference_likelihood
             if d2 <= st.gate_chi2 and seen:
                 self.filter.update(z)
@@ -260,11 +289,12 @@ class PersonTracker:
             fresh = self.reference is None
             if fresh:  # first frame after (re)initialization: the appearance comes from this fit
                 self._learn_appearance(image, pose, 0.0)
-            lik = self.likelihood(image, pose)
+            edge, match = self._likelihoods(image, pose)
+            lik = edge * match
             if fresh:
-                self._reference_likelihood = lik
+                self._reference_likelihood = edge
             else:
-                self._learn_appearance(image, pose, lik)
+                self._learn_appearance(image, pose, edge, match)
             if st.lost_likelihood > 0 and lik < st.lost_likelihood:
                 status = "lost"
         self.status = status
