@@ -414,10 +414,14 @@ def run_main(kind: str, main: Callable[[ServiceConfig], None], argv: list[str] |
         main(cfg)
     except ConfigError as exc:
         log.error("%s: %s", args.name, exc)
-        sys.exit(2)
+        code = 2
     except KeyboardInterrupt:
-        pass
+        code = 0
+    else:
+        code = 0
+    if _early is not None and not _early.session.is_closed():  # a config error before the Service took it
+        _early.session.close()
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(0)  # zenoh's runtime threads must not hold the process open after close
+    os._exit(code)  # zenoh's runtime threads must not hold the process open after close
