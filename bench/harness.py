@@ -78,7 +78,7 @@ def free_port() -> int:
 
 
 # ------------------------------------------------------------------------------ process tree (/proc)
-def _stat(pid: int) -> tuple[int, int, str] | None:
+def proc_stat(pid: int) -> tuple[int, int, str] | None:
     """(ppid, start time in clock ticks, state) of a process, None when it is gone."""
     try:
         text = Path(f"/proc/{pid}/stat").read_text()
@@ -91,12 +91,21 @@ def _stat(pid: int) -> tuple[int, int, str] | None:
         return None
 
 
+def service_name(pid: int) -> str | None:
+    """The ``--name`` of a studio service process (None: gone, or not a service)."""
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return None
+    return argv[argv.index(b"--name") + 1].decode() if b"--name" in argv[:-1] else None
+
+
 def descendants(pid: int) -> dict[int, int]:
     """pid -> start time of every live descendant of ``pid`` (from /proc, no psutil)."""
     parent: dict[int, tuple[int, int]] = {}
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
-            st = _stat(int(d.name))
+            st = proc_stat(int(d.name))
             if st is not None and st[2] != "Z":
                 parent[int(d.name)] = (st[0], st[1])
     found: dict[int, int] = {}
@@ -111,7 +120,7 @@ def descendants(pid: int) -> dict[int, int]:
 
 
 def _same_process_alive(pid: int, start: int) -> bool:
-    st = _stat(pid)
+    st = proc_stat(pid)
     return st is not None and st[1] == start and st[2] != "Z"
 
 
@@ -382,16 +391,14 @@ class StudioRun(_Recording):
         for pid, start in pids.items():
             try:
                 stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-                argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
             if start >= 0 and int(stat[19]) != start:
                 continue
-            if b"--name" in argv:
-                name = argv[argv.index(b"--name") + 1].decode()
-            elif self.proc is not None and pid == self.proc.pid:
+            name = service_name(pid)
+            if name is None and self.proc is not None and pid == self.proc.pid:
                 name = "launcher+router"
-            else:
+            if name is None:
                 continue  # forked, not yet exec'd: its own command line comes with the next sample
             self._cpu[pid] = (name, (int(stat[11]) + int(stat[12])) / tick)
 
@@ -525,14 +532,7 @@ class StudioRun(_Recording):
     def _sim_process_alive(self) -> bool:
         if self.proc is None or self.proc.poll() is not None:
             return False
-        for pid in descendants(self.proc.pid):
-            try:
-                argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if b"--name" in argv and argv[argv.index(b"--name") + 1:][:1] == [b"sim"]:
-                return True
-        return False
+        return any(service_name(pid) == "sim" for pid in descendants(self.proc.pid))
 
     def alive(self) -> set[str]:
         with self._lock:

@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 
 from bench.common import table, write
-from bench.harness import descendants
+from bench.harness import descendants, free_port, proc_stat
 from middleware import keys
 from middleware.config import REPO_ROOT, ZenohSettings, load_studio
 from middleware.session import open_session
@@ -37,24 +37,15 @@ PROBE_S = 0.1
 TIMEOUT_S = 30.0
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def scratch_config(src: Path, tmp: Path) -> tuple[Path, str]:
     """A copy of ``src`` on free loopback ports with its data in ``tmp``; returns (path, endpoint)."""
     data = yaml.safe_load(src.read_text())
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     data["router_listen"] = [endpoint]
-    data["api"] = {**data.get("api", {}), "host": "127.0.0.1", "port": _free_port()}
+    data["api"] = {**data.get("api", {}), "host": "127.0.0.1", "port": free_port()}
     data["data_dir"] = str(tmp / "data")
-    for key in ("rundown_file",):  # relative paths stay relative to the repository
-        if key in data and not Path(data[key]).is_absolute():
-            data[key] = str(REPO_ROOT / data[key])
+    if data.get("rundown_file") and not Path(data["rundown_file"]).is_absolute():  # relative to the repository
+        data["rundown_file"] = str(REPO_ROOT / data["rundown_file"])
     out = tmp / src.name
     out.write_text(yaml.safe_dump(data, sort_keys=False))
     return out, endpoint
@@ -94,7 +85,7 @@ def one_run(cfg: Path, endpoint: str) -> dict:
             up.wait(5)
         stop_s = time.monotonic() - t_stop
     time.sleep(0.5)
-    left = [p for p in pids if Path(f"/proc/{p}").exists() and "Z" not in _state(p)]
+    left = [p for p in pids if (st := proc_stat(p)) is not None and st[2] != "Z"]
     for p in left:  # never leave a studio running behind a benchmark
         try:
             os.kill(p, signal.SIGKILL)
@@ -104,13 +95,6 @@ def one_run(cfg: Path, endpoint: str) -> dict:
     last = max(seen.items(), key=lambda kv: kv[1]) if seen else ("", float("nan"))
     return {"services": len(want), "listed_s": last[1] if not missing else None, "slowest": last[0],
             "missing": missing, "stop_s": stop_s, "left_behind": len(left)}
-
-
-def _state(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return "Z"
 
 
 def main(argv: list[str] | None = None) -> int:

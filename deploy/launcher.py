@@ -281,9 +281,8 @@ def up(studio: StudioConfig, config_path: str, only: list[str] | None, connect: 
     print(f"studio {studio.name}: starting {len(launcher.children)} service(s): "
           + ", ".join(c.name for c in launcher.children), flush=True)
     for c in launcher.children:
-        sim = next((e for e in studio.services if e.name == c.name and e.kind == "sim"), None)
-        if sim is not None:
-            rtf = float(sim.params.get("realtime_factor", 1.0))
+        if c.kind == "sim":
+            rtf = float(studio.service(c.name).params.get("realtime_factor", 1.0))
             mode = "lockstep" if studio.sim.lockstep else ("real time" if rtf == 1.0 else f"{rtf:g}× real time")
             print(f"sim: scenario {studio.sim.scenario}, {mode}", flush=True)
     if any(c.kind == "api" for c in launcher.children):

@@ -336,7 +336,6 @@ class _Early:
     """A session (and liveliness token) opened before the service's own imports, for its Service."""
 
     name: str
-    zenoh: ZenohSettings
     session: zenoh.Session
     token: Any = None
 
@@ -382,11 +381,10 @@ def early_start(kind: str, argv: list[str]) -> None:
     global _early
     args, _ = _parser(kind).parse_known_args(argv)
     try:
-        zs, _studio = _zenoh_settings(args)
-        session = open_session(zs)
+        session = open_session(_zenoh_settings(args)[0])
     except Exception:  # a bad config or endpoint: run_main says what is wrong
         return
-    _early = _Early(args.name, zs, session, session.liveliness().declare_token(keys.alive(args.name)))
+    _early = _Early(args.name, session, session.liveliness().declare_token(keys.alive(args.name)))
 
 
 def run_main(kind: str, main: Callable[[ServiceConfig], None], argv: list[str] | None = None) -> None:
@@ -407,8 +405,8 @@ def run_main(kind: str, main: Callable[[ServiceConfig], None], argv: list[str] |
         zs, studio = _zenoh_settings(args)
         if studio is None:
             # one session for the config query and the service (opened early by middleware.boot, or now)
-            if _early is None or _early.name != args.name:
-                _early = _Early(args.name, zs, open_session(zs))
+            if _early is None:
+                _early = _Early(args.name, open_session(zs))
             studio = fetch_studio(_early.session)
         cfg = build_service_config(kind, args.name, studio, zs, params)
         main(cfg)

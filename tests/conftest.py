@@ -71,6 +71,19 @@ def wait_for(pred, timeout: float = 5.0, period: float = 0.02):
     return val
 
 
+class Collect:
+    """Every message of type ``cls`` on ``key`` (decoded), in arrival order, from a real session."""
+
+    def __init__(self, session, key, cls):
+        self.items, self.cls = [], cls
+        self.sub = session.declare_subscriber(key, self._on)
+
+    def _on(self, sample):
+        from middleware import schemas
+
+        self.items.append(schemas.decode(self.cls, sample.payload.to_bytes()))
+
+
 class ProcessGroup:
     """Real OS processes in their own process groups, killed at teardown even when a test fails."""
 

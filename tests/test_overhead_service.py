@@ -15,18 +15,9 @@ from services.overhead_tracker.camera_model import cameras_from_rig
 from services.overhead_tracker.service import OverheadService, Params
 from services.overhead_tracker.synthetic import Person, SyntheticStudio
 
-from .conftest import wait_for
+from .conftest import Collect, wait_for
 
 START = (0.4, -0.2)
-
-
-class Collect:
-    def __init__(self, session, key, cls):
-        self.items, self.cls = [], cls
-        self.sub = session.declare_subscriber(key, self._on)
-
-    def _on(self, sample):
-        self.items.append(schemas.decode(self.cls, sample.payload.to_bytes()))
 
 
 @pytest.fixture

@@ -17,7 +17,7 @@ from middleware.config import REPO_ROOT, ZenohSettings
 from middleware.service import Service, ServiceConfig
 from services.rundown.service import Params, RundownService
 
-from .conftest import wait_for
+from .conftest import Collect, wait_for
 
 
 def start_service(endpoint, studio, data_dir, **params):
@@ -58,15 +58,6 @@ def request(session, timeout=5.0, **kw) -> schemas.RundownReply:
                                       timeout=timeout) if r.ok is not None]
     assert len(replies) == 1
     return schemas.decode(schemas.RundownReply, replies[0].ok.payload.to_bytes())
-
-
-class Collect:
-    def __init__(self, session, key, cls):
-        self.items, self.cls = [], cls
-        self.sub = session.declare_subscriber(key, self._on)
-
-    def _on(self, sample):
-        self.items.append(schemas.decode(self.cls, sample.payload.to_bytes()))
 
 
 def ctrl_state(robot, camera, scene_id, settle, estop=False, wall=None):
