@@ -483,7 +483,7 @@ def dump_recording(run: StudioRun, path: Path) -> None:
 
     path.parent.mkdir(parents=True, exist_ok=True)
     names = ("truth_presenter", "truth_camera", "track2d", "track3d", "robot_state", "robot_command",
-             "controller_state", "active_scene", "events", "camera_state", "frame_arrivals")
+             "controller_state", "active_scene", "events", "camera_state", "frame_arrivals", "tracker_command")
     with open(path, "wb") as f:
         pickle.dump({n: getattr(run, n) for n in names} | {"log": run.log_text()}, f)
 

@@ -34,7 +34,10 @@ controller's watchdog and the handover act on):
   null if never (and counted in ``startup_failures``).
 
 ``--quick``: shorter spans (the first loss/return events only); ``--frames N`` one span for every
-scenario (diagnosis, with ``--dump``). Output: the table, ``bench/results/handover.json``.
+scenario. Diagnosis: ``--dump DIR`` pickles each run's recording (tracks, truth, events, tracker
+commands), ``--dump-frames`` also writes every TV camera image so a run can be replayed through the
+tracker offline, ``--param SERVICE.KEY=VALUE`` tries a setting without editing the studio config
+(recorded in the JSON's options). Output: the table, ``bench/results/handover.json``.
 """
 from __future__ import annotations
 
@@ -203,8 +206,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=common.RESULTS)
     ap.add_argument("--wall-budget-s", type=float, default=900.0, help="per scenario run")
     ap.add_argument("--dump", type=Path, default=None, help="also pickle each run's recording here (diagnosis)")
+    ap.add_argument("--dump-frames", action="store_true",
+                    help="with --dump: also write every camera image of the run (replay offline)")
+    ap.add_argument("--param", action="append", default=[], metavar="SERVICE.KEY=VALUE",
+                    help="override a service param for the runs (YAML value; repeatable), "
+                         "e.g. tracker_cam1.ego_motion=true")
     ap.add_argument("--frames", type=int, default=None, help="override every scenario's span (diagnosis)")
     args = ap.parse_args(argv)
+    try:
+        overrides = parse_params(args.param)
+    except ValueError as exc:
+        ap.error(str(exc))
     spans = {s: (args.frames or (q if args.quick else d)) for s, d, q in SCENARIOS}
     rows, info, renderer = [], {}, None
     with tempfile.TemporaryDirectory(prefix="bench-handover-") as tmpd:
@@ -217,7 +229,8 @@ def main(argv: list[str] | None = None) -> int:
                 if scenario == "startup_random" else scenario
             print(f"handover: {scenario}, {spans[scenario]} frames (lockstep)", file=sys.stderr, flush=True)
             run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=spans[scenario],
-                            params=loop_params(path, rd), log_path=tmp / f"{scenario}.log")
+                            params=merge_params(loop_params(path, rd), overrides), log_path=tmp / f"{scenario}.log",
+                            **_frame_dump(args, scenario))
             run_studio(run, args.wall_budget_s, scenario)
             if args.dump:
                 from bench.closed_loop import dump_recording
@@ -230,11 +243,37 @@ def main(argv: list[str] | None = None) -> int:
             renderer = renderer or _renderer(run)
             run.cleanup()
     path = common.write("handover", rows, {"quick": args.quick, "spans_frames": spans, "seed": args.seed,
-                                           "roi": CENTRE, "target_height": TARGET, "runs": info},
+                                           "roi": CENTRE, "target_height": TARGET, "params": overrides,
+                                           "runs": info},
                         renderer, out_dir=args.out)
     print(common.table(rows, COLUMNS))
     print(f"\nwritten {path}")
     return 0
+
+
+def parse_params(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``["tracker_cam1.ego_motion=true", …]`` → ``{"tracker_cam1": {"ego_motion": True}}``."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        service, dot, key = name.partition(".")
+        if not (sep and dot and service and key):
+            raise ValueError(f"--param {item!r}: expected SERVICE.KEY=VALUE")
+        out.setdefault(service, {})[key] = yaml.safe_load(value)
+    return out
+
+
+def merge_params(base: dict[str, dict[str, Any]], extra: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    return {k: {**base.get(k, {}), **extra.get(k, {})} for k in {*base, *extra}}
+
+
+def _frame_dump(args: argparse.Namespace, scenario: str) -> dict[str, Any]:
+    if not (args.dump and args.dump_frames):
+        return {}
+    from middleware.config import load_studio
+
+    return {"record_frames": [r.camera.id for r in load_studio().robots],
+            "frames_dir": args.dump / f"handover_{scenario}_frames"}
 
 
 def _event_counts(run: StudioRun) -> dict[str, int]:

@@ -34,6 +34,7 @@ No REST: scenes are taken through the run-down service's Zenoh queryable
 from __future__ import annotations
 
 import copy
+import json
 import os
 import queue
 import signal
@@ -47,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Literal
 
+import numpy as np
 import yaml
 
 from middleware import keys, schemas
@@ -148,6 +150,18 @@ class _Recording:
     events: list[Rec] = field(default_factory=list)
     camera_state: dict[str, list[Rec]] = field(default_factory=dict)
     frame_arrivals: dict[str, list[Rec]] = field(default_factory=dict)  # msg = (seq, sim_time, frame wall_time)
+    tracker_command: dict[str, list[Rec]] = field(default_factory=dict)
+
+
+def _save_frame(folder: Path, m: schemas.Frame) -> None:
+    import cv2
+
+    folder.mkdir(parents=True, exist_ok=True)
+    img = np.frombuffer(m.pixels, np.uint8).reshape(m.height, m.width, m.channels)
+    cv2.imwrite(str(folder / f"{m.seq:06d}.png"), img[..., ::-1] if m.pixel_format == "rgb8" else img)
+    head = {"seq": m.seq, "sim_time": m.sim_time, "fx": m.fx, "fy": m.fy, "cx": m.cx, "cy": m.cy}
+    with open(folder / "frames.jsonl", "a") as f:
+        f.write(json.dumps(head) + "\n")
 
 
 class StudioRun(_Recording):
@@ -163,6 +177,9 @@ class StudioRun(_Recording):
     robot_states: "frame" keeps the states at frame times, "all" every 4 ms tick.
     record_commands: also record ``RobotCommand`` (large in lockstep: ten setpoints each).
     record_frames: cameras whose frame arrivals are recorded (header only, no pixels kept).
+    frames_dir: also write those cameras' images there (``<camera>/<seq>.png``, BGR, and
+        ``<camera>/frames.jsonl`` with each frame's header: seq, sim_time, fx, fy, cx, cy) — to
+        replay a closed-loop run's images through a tracker offline (diagnosis; slows the run).
     consumer: lockstep consumer name of the observer (None: not a consumer).
     log_path: where the prefixed ``studio up`` output goes (default: in the temp dir).
     env: extra environment variables of ``studio up`` and so of every service.
@@ -173,7 +190,7 @@ class StudioRun(_Recording):
                  frames: int | None = None, params: dict[str, dict[str, Any]] | None = None,
                  studio_overrides: dict[str, Any] | None = None, base_config: str | Path = DEFAULT_STUDIO,
                  robot_states: Literal["frame", "all"] = "frame", record_commands: bool = False,
-                 record_frames: Iterable[str] = (),
+                 record_frames: Iterable[str] = (), frames_dir: str | Path | None = None,
                  consumer: str | None = "bench", lockstep_timeout_s: float = 30.0,
                  log_path: str | Path | None = None, env: dict[str, str] | None = None):
         super().__init__()
@@ -188,6 +205,7 @@ class StudioRun(_Recording):
         self.robot_states_mode = robot_states
         self.record_commands = record_commands
         self.record_frames = list(record_frames)
+        self.frames_dir = Path(frames_dir) if frames_dir else None
         self.consumer = consumer if lockstep else None
         self.lockstep_timeout_s = lockstep_timeout_s
         self.env = dict(env or {})
@@ -441,6 +459,14 @@ class StudioRun(_Recording):
         def per(d: dict[str, list[Rec]], name: str, rec: Rec) -> None:
             d.setdefault(name, []).append(rec)
 
+        def on_frame(m: schemas.Frame, _key: str, wall: float) -> None:
+            per(self.frame_arrivals, m.camera, Rec(wall, (m.seq, m.sim_time, m.wall_time)))
+            if self.frames_dir is not None:
+                _save_frame(self.frames_dir / m.camera, m)
+
+        for cam in self.record_frames:
+            self._sub(keys.frame(cam), self._decoded(schemas.Frame, on_frame))
+
         self._sub(keys.truth_presenter(), self._decoded(schemas.TruthPresenter, self._on_truth_presenter, True))
         cameras = [r.camera.id for r in self.studio.robots] + [c.id for c in self.studio.overhead.cameras]
         for cam in cameras:
@@ -457,14 +483,14 @@ class StudioRun(_Recording):
         self._sub(keys.EVENTS, self._decoded(schemas.Event, lambda m, k, w: self.events.append(Rec(w, m))))
         self._sub(keys.CAMERA_STATE_ALL, self._decoded(
             schemas.CameraState, lambda m, k, w: per(self.camera_state, m.camera, Rec(w, m))))
+        for r in self.studio.robots:
+            self._sub(keys.tracker_command(r.camera.id), self._decoded(
+                schemas.TrackerCommand, lambda m, k, w: per(self.tracker_command, m.camera, Rec(w, m))))
         if self.record_commands:
             for r in self.studio.robots:
                 self._sub(keys.robot_command(r.id), self._decoded(
                     schemas.RobotCommand, lambda m, k, w: per(self.robot_command, m.robot, Rec(w, m))))
 
-        for cam in self.record_frames:
-            self._sub(keys.frame(cam), self._decoded(schemas.Frame, lambda m, k, w: per(
-                self.frame_arrivals, m.camera, Rec(w, (m.seq, m.sim_time, m.wall_time)))))
 
         def on_alive(sample) -> None:
             name = keys.last_segment(sample.key_expr)

@@ -56,8 +56,11 @@ services:
   # the studio clock (trackers, controllers, watchdog) sees ~8 fps; no per-camera truth renders,
   # the overhead pair every 2nd frame. On a faster box set realtime_factor: 1.0.
   - {name: sim, kind: sim, params: {truth_cameras: [], overhead_every: 2, realtime_factor: 0.5}}
-  - {name: tracker_cam1, kind: person_tracker, params: {camera: cam1}}
-  - {name: tracker_cam2, kind: person_tracker, params: {camera: cam2}}
+  # auto_redetect off: the handover owns (re-)initialization (from the overhead estimate; face
+  # detection on request when the overhead cannot help). The trackers' own face detection at
+  # start-up raced it and locked onto clutter at 2x scale (bench/handover.py, 2026-12-14).
+  - {name: tracker_cam1, kind: person_tracker, params: {camera: cam1, auto_redetect: false}}
+  - {name: tracker_cam2, kind: person_tracker, params: {camera: cam2, auto_redetect: false}}
   - {name: overhead, kind: overhead_tracker, params: {learn_at: [0.0, 0.5, 0.0]}}  # where the presenter opens the show
   - {name: handover, kind: handover}
   - {name: controller_rx160l, kind: robot_controller, params: {robot: rx160l}}

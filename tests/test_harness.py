@@ -3,8 +3,12 @@ processes; the observer (a lockstep consumer itself) records every frame's truth
 states, frame hooks run at exact sim times, and no process is left afterwards."""
 from __future__ import annotations
 
+import json
+
+import cv2
 import pytest
 
+from bench.handover import merge_params, parse_params
 from bench.harness import HarnessError, StudioRun
 
 pytestmark = pytest.mark.system
@@ -12,10 +16,11 @@ pytestmark = pytest.mark.system
 FRAMES = 20
 
 
-def test_tiny_lockstep_studio_records_and_leaves_nothing():
+def test_tiny_lockstep_studio_records_and_leaves_nothing(tmp_path):
     hooked: list[tuple[int, float]] = []
     run = StudioRun(services=["sim"], lockstep=True, scenario="greenwall_walk", frames=FRAMES,
-                    params={"sim": {"cameras": ["cam1"]}}, robot_states="all")
+                    params={"sim": {"cameras": ["cam1"]}}, robot_states="all",
+                    record_frames=["cam1"], frames_dir=tmp_path / "frames")
     run.on_frame(lambda r, seq, t: hooked.append((seq, t)))
     try:
         with run:
@@ -39,6 +44,13 @@ def test_tiny_lockstep_studio_records_and_leaves_nothing():
         walls = [r.wall for r in run.truth_presenter]
         assert walls == sorted(walls)
         assert run.hook_errors == []
+        # the frames written for an offline replay: one PNG per frame and its header
+        folder = tmp_path / "frames" / "cam1"
+        heads = [json.loads(line) for line in (folder / "frames.jsonl").read_text().splitlines()]
+        assert [h["seq"] for h in heads] == seqs
+        img = cv2.imread(str(folder / f"{seqs[-1]:06d}.png"))
+        assert img is not None and img.shape == (480, 640, 3) and img.std() > 5
+        assert heads[-1]["fx"] > 0 and heads[-1]["sim_time"] == pytest.approx(seqs[-1] / 25.0)
     finally:
         run.close()
         run.cleanup()
@@ -47,3 +59,13 @@ def test_tiny_lockstep_studio_records_and_leaves_nothing():
 def test_unknown_service_is_refused_before_anything_starts():
     with pytest.raises(HarnessError, match="no_such_service"):
         StudioRun(services=["sim", "no_such_service"])
+
+
+def test_bench_param_overrides_parse_and_name_the_bad_one():
+    got = parse_params(["tracker_cam1.ego_motion=true", "handover.retry_s=0.5", "tracker_cam1.camera=cam1"])
+    assert got == {"tracker_cam1": {"ego_motion": True, "camera": "cam1"}, "handover": {"retry_s": 0.5}}
+    assert merge_params({"rundown": {"take_first": True}, "handover": {"retry_s": 0.2}}, got)["handover"] == \
+        {"retry_s": 0.5}
+    for bad in ("tracker_cam1=true", "ego_motion", ".x=1"):
+        with pytest.raises(ValueError, match="SERVICE.KEY=VALUE"):
+            parse_params([bad])
