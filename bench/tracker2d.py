@@ -28,6 +28,13 @@ visible (truth visible fraction ≥ 0.8): centre error (mean, median, p95, px), 
 (mean |h/h_true − 1|, %), angle error (mean, deg), failure rate (centre error > 0.5·h_true), and
 single-core fps (1 / median per-frame processing time, image decoding excluded).
 
+Recordings of the README's figures (``studio record``, renderer egl): turn_and_sit whole (32 s,
+800 frames — the turns, then the sit from 12.5 s, seated gestures, standing up and the walk-off:
+the scale changes the scenario exists for); the other five their first 12 s (300 frames), which
+hold each one's defining event (the walks, the zoom, the flat, the crossing). A 12-s cut of
+turn_and_sit holds only the turns, during which the true h stays within 0.4 px: a box tracker of
+constant size scores 0.09 % there, ours 1.12 % (its CCD carries a ~1 % bias on the busy set).
+
 Output: a table on stdout (also bench/results/tracker2d.md), JSON bench/results/tracker2d.json,
 one error-over-time plot per scenario, bench/results/tracker2d_<scenario>.png.
 
