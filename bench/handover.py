@@ -7,7 +7,9 @@ processes of ``studio up`` (bench/harness.py), on ``partial_occlusion``, ``leave
 ``distractor_crossing`` and ``startup_random``: a scenario written by the bench in which the
 presenter stands at the set centre and both robots start from random joint poses (seeded:
 each joint uniform within ±``RANDOM_SPREAD_DEG`` of home, clipped to the joint limits; random
-zoom 20–50°), commanded only over Zenoh (``mode: external``).
+zoom 20–50°), commanded only over Zenoh (``mode: external``). The trackers, the controllers, the
+overhead tracker and the handover are all lockstep consumers (the last two with ``lockstep: true``):
+the sim's clock waits for every estimate and command of a frame, so a run repeats.
 
 Rows per scenario × camera (../shared/BENCHMARKS.md, handover), all against the simulator's truth
 (frames matched by sequence number; "tracking" = the camera's Track2D status, which is what the
@@ -65,6 +67,10 @@ RANDOM_SPREAD_DEG = (50.0, 20.0, 20.0, 45.0, 30.0, 45.0)
 # (scenario, default frames, quick frames): spans that hold the scenario's loss and return events
 SCENARIOS = (("partial_occlusion", 275, 175), ("leave_and_return", 475, 150),
              ("distractor_crossing", 475, 125), ("startup_random", 175, 100))
+# the overhead tracker and the handover as lockstep consumers too: the sim's clock waits for their
+# estimates and commands, so a run repeats exactly (without, the timing of the handover's commands
+# against the frames varied between runs: 3 and 4 false losses from the same code, 2026-12-14)
+LOCKSTEP_ALL = {"overhead": {"lockstep": True}, "handover": {"lockstep": True}}
 COLUMNS = ["scenario", "camera", "frames", "loss_delay_frames", "false_loss_per_1000",
            "false_loss_on_target_per_1000", "reacquire_s", "wrong_target_locks", "startup_s"]
 
@@ -229,7 +235,8 @@ def main(argv: list[str] | None = None) -> int:
                 if scenario == "startup_random" else scenario
             print(f"handover: {scenario}, {spans[scenario]} frames (lockstep)", file=sys.stderr, flush=True)
             run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=spans[scenario],
-                            params=merge_params(loop_params(path, rd), overrides), log_path=tmp / f"{scenario}.log",
+                            params=merge_params(merge_params(loop_params(path, rd), LOCKSTEP_ALL), overrides),
+                            log_path=tmp / f"{scenario}.log",
                             **_frame_dump(args, scenario))
             run_studio(run, args.wall_budget_s, scenario)
             if args.dump:

@@ -57,6 +57,7 @@ from middleware.config import DEFAULT_STUDIO, REPO_ROOT, load_studio
 __all__ = ["StudioRun", "HarnessError", "Rec", "free_port", "descendants", "LOCKSTEP_KINDS"]
 
 LOCKSTEP_KINDS = ("person_tracker", "robot_controller")  # services that register as lockstep consumers
+LOCKSTEP_OPT_IN = ("overhead_tracker", "handover")  # … and these with ``lockstep: true`` in their params
 STOP_TIMEOUT_S = 12.0
 CONSUMER_GRACE_S = 1.0
 
@@ -266,7 +267,8 @@ class StudioRun(_Recording):
             s["params"] = {**s.get("params", {}), **self.params.get(n, {})}
             services.append(s)
         self._other_consumers = [s["params"].get("consumer") or s["name"] for s in services
-                                 if s["kind"] in LOCKSTEP_KINDS and s["params"].get("lockstep", True) is not False]
+                                 if (s["kind"] in LOCKSTEP_KINDS and s["params"].get("lockstep", True) is not False)
+                                 or (s["kind"] in LOCKSTEP_OPT_IN and s["params"].get("lockstep") is True)]
         consumers = self._other_consumers + ([self.consumer] if self.consumer else [])
         for s in services:
             if s["kind"] == "sim":

@@ -221,3 +221,41 @@ def test_bad_monitor_params_name_the_key(router):
             Handover(svc, HandoverParams(monitor={"coast_frames": 0}))
         with pytest.raises(ConfigError, match=r"camera_loss"):
             Handover(svc, HandoverParams(camera_loss={"no_such": 1}))
+
+
+def test_lockstep_handover_acks_each_frame_once_every_camera_is_decided(router, client_factory):
+    """lockstep: frame k acknowledged after both cameras' tracks of k; a missing camera given up on
+    after lockstep_wait_s."""
+    studio = load_studio()
+    cfg = ServiceConfig(name="handover", kind="handover", studio=studio,
+                        zenoh=ZenohSettings(mode="client", connect=[router]))
+    svc = Service(cfg, install_signals=False)
+    h = Handover(svc, HandoverParams(lockstep=True, lockstep_wait_s=0.8))
+    svc.subscribe(keys.TRACK2D_ALL, schemas.Track2D, h.on_track2d)
+    t = threading.Thread(target=svc.run, args=(h.step, 0.02), daemon=True)
+    t.start()
+    user = client_factory()
+    acks = []
+    user.declare_subscriber(keys.lockstep_ack("handover"), lambda s: acks.append(
+        schemas.decode(schemas.LockstepAck, s.payload.to_bytes()).seq))
+    try:
+        def track(cam, k):
+            _put(user, keys.track2d(cam), schemas.Track2D(
+                camera=cam, frame_seq=k, sim_time=k * 0.04, wall_time=time.time(), x=0.0, y=0.0, h=0.0,
+                theta=0.0, covariance=[0.0] * 16, likelihood=0.0, status="initializing"))
+
+        time.sleep(0.3)
+        track("cam1", 0)
+        time.sleep(0.3)
+        assert acks == [], "acknowledged before cam2's track of frame 0"
+        track("cam2", 0)
+        assert wait_for(lambda: acks == [0], 3), acks
+        track("cam2", 1)  # cam1's tracker is down: frame 1 is given up on after 0.8 s
+        assert wait_for(lambda: acks == [0, 1], 3), acks
+        assert svc.counters["lockstep_gave_up"] == 1
+        track("cam1", 1)  # late: already acknowledged, no second ack
+        time.sleep(0.3)
+        assert acks == [0, 1]
+    finally:
+        svc.close()
+        t.join(2)

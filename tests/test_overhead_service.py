@@ -118,3 +118,39 @@ def test_unknown_camera_in_params_is_a_config_error(router, studio_cfg):
     with Service(cfg, install_signals=False) as svc:
         with pytest.raises(ConfigError, match="params.cameras"):
             OverheadService(svc, Params(**cfg.params))
+
+
+def test_lockstep_overhead_acks_every_pair_and_needs_the_pair_on_every_frame(router, studio_cfg, client_factory):
+    """lockstep: true — one LockstepAck per frame pair, also before a reference is learnt; refused
+    when the sim renders the pair only every other frame (it could not ack the frames between)."""
+    from middleware.config import ConfigError
+
+    def every(n):
+        services = [s.model_copy(update={"params": {**s.params, "overhead_every": n}}) if s.kind == "sim" else s
+                    for s in studio_cfg.services]
+        return studio_cfg.model_copy(update={"services": services})
+
+    cfg = ServiceConfig(name="overhead", kind="overhead_tracker", studio=every(1),
+                        zenoh=ZenohSettings(connect=[router]), params={"particles": 200, "lockstep": True})
+    svc = Service(cfg, install_signals=False)
+    ot = OverheadService(svc, Params(**cfg.params))
+    th = threading.Thread(target=svc.run, kwargs={"step": ot.step}, daemon=True)
+    th.start()
+    client = client_factory()
+    acks = Collect(client, keys.lockstep_ack("overhead"), schemas.LockstepAck)
+    try:
+        time.sleep(0.3)
+        cams = cameras_from_rig(studio_cfg.overhead)
+        studio = SyntheticStudio(cams)
+        for seq in range(1, 4):  # no reference learnt (no learn_at): acked all the same
+            _send_pair(client, cams, seq, studio.render([Person(START[0], START[1])]))
+            assert wait_for(lambda: [a.seq for a in acks.items] == list(range(1, seq + 1)), 5), acks.items
+    finally:
+        svc.stop.set()
+        th.join(5)
+        svc.close()
+    cfg2 = ServiceConfig(name="overhead", kind="overhead_tracker", studio=every(2),
+                         zenoh=ZenohSettings(connect=[router]), params={"lockstep": True})
+    with Service(cfg2, install_signals=False) as svc2:
+        with pytest.raises(ConfigError, match="overhead_every"):
+            OverheadService(svc2, Params(**cfg2.params))

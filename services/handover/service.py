@@ -20,6 +20,9 @@ The same holds at start-up and after a tracker restart: a tracker that reports `
 (or ``lost`` by its own tests) is initialized from the overhead estimate, and a lock the tracker
 found by itself (its automatic face detection) is confirmed like any other initialization.
 
+With ``lockstep: true`` the handover is a lockstep consumer of the sim's clock (see
+:class:`HandoverParams`), which makes closed-loop benchmark runs repeat exactly.
+
 All timers run on the simulation/frame time the messages carry (``sim_time``: in lockstep the
 results do not depend on the machine's speed; with real cameras it is the frame clock), never on
 the wall clock; decisions are taken as each camera's tracks arrive. Every step is an ``Event``
@@ -69,6 +72,13 @@ class HandoverParams(BaseModel):
     # no init while the robot sweeps (e.g. a look_at): the projection is stale within a frame and
     # the tracker could not follow an image moving that fast; retried after retry_s
     max_init_joint_speed: float = Field(0.35, gt=0)  # rad/s, any joint
+    # lockstep consumer (opt-in; bench/handover.py): acknowledge frame k once every camera's
+    # Track2D of k is decided, so the sim's clock waits for the handover's commands, and decide on
+    # overhead estimates of earlier frames only (not on whether this frame's arrived first): a
+    # closed-loop run repeats exactly. A camera whose track does not come (its tracker is down)
+    # is given up on after lockstep_wait_s of wall time.
+    lockstep: bool = False
+    lockstep_wait_s: float = Field(2.0, gt=0, le=60)
 
 
 def pose7_matrix(p: list[float]) -> np.ndarray:
@@ -138,6 +148,10 @@ class Handover:
         self.now = 0.0  # newest frame time seen
         self.lock = threading.RLock()
         self._last_pub = 0.0
+        # lockstep: frame seq -> (cameras decided, wall time first seen); acks go out in order
+        self._pending: dict[int, tuple[set[str], float]] = {}
+        self._acked = -1
+        self._ack_pub = svc.publisher(keys.lockstep_ack(svc.name)) if params.lockstep else None
 
     @staticmethod
     def _params(cls, overrides: dict, where: str):
@@ -167,6 +181,13 @@ class Handover:
         if cam is None:
             self.svc.counters["unknown_camera"] += 1
             return
+        try:
+            self._decide(cam, t)
+        finally:
+            if self._ack_pub is not None:
+                self._decided(t.camera, t.frame_seq)
+
+    def _decide(self, cam: CameraHandover, t: schemas.Track2D) -> None:
         with self.lock:
             now = t.sim_time
             self.now = max(self.now, now)
@@ -217,13 +238,49 @@ class Handover:
                       sim_time=now)
             cam.held, cam.lost_at, cam.unusable_since = False, None, None
 
+    # -- lockstep ---------------------------------------------------------------
+    def _decided(self, camera: str, seq: int) -> None:
+        """Camera ``camera``'s track of frame ``seq`` is decided: ack every frame all cameras are done with."""
+        with self.lock:
+            if seq <= self._acked:
+                return
+            seen = self._pending.setdefault(seq, (set(), time.monotonic()))[0]
+            seen.add(camera)
+            if len(seen) == len(self.cams):
+                self._ack_upto(seq)
+
+    def _ack_upto(self, seq: int) -> None:
+        for k in [k for k in self._pending if k <= seq]:
+            del self._pending[k]
+        self._acked = seq
+        self._ack_pub.put(schemas.LockstepAck(consumer=self.svc.name, seq=int(seq)))
+
+    def _ack_overdue(self) -> None:
+        """Give up waiting for a camera whose track of the oldest pending frame did not come."""
+        with self.lock:
+            if not self._pending:
+                return
+            seq = min(self._pending)
+            if time.monotonic() - self._pending[seq][1] >= self.p.lockstep_wait_s:
+                missing = sorted(set(self.cams) - self._pending[seq][0])
+                self.svc.counters["lockstep_gave_up"] += 1
+                log.warning("frame %d: no track from %s within %.1f s; acknowledged without it",
+                            seq, missing, self.p.lockstep_wait_s)
+                self._ack_upto(seq)
+
     # -- decisions ------------------------------------------------------------
     def step(self) -> None:
-        """Periodic (wall clock): the operator states only; decisions are taken per track."""
+        """Periodic (wall clock): the operator states (and overdue lockstep acks); decisions are
+        taken per track."""
         self._publish_states()
+        if self._ack_pub is not None:
+            self._ack_overdue()
 
     def _usable_overhead(self, t: float, max_dt: float) -> schemas.Track3D | None:
-        rec = _nearest(self.overhead, t, max_dt)
+        if self.p.lockstep:  # earlier frames only: not on whether this frame's estimate came first
+            rec = _nearest([e for e in self.overhead if e[0] < t - 1e-6], t, max_dt)
+        else:
+            rec = _nearest(self.overhead, t, max_dt)
         if rec is None or rec[1]:
             return None
         return rec[0]
@@ -335,6 +392,8 @@ def main(cfg: ServiceConfig) -> None:
         svc.subscribe(keys.TRACK3D, schemas.Track3D, h.on_track3d)
         svc.subscribe(keys.TRACK2D_ALL, schemas.Track2D, h.on_track2d)
         svc.subscribe(keys.ROBOT_STATE_ALL, schemas.RobotState, h.on_robot_state)
+        if params.lockstep:  # last: the sim's clock waits for us once we take tracks
+            svc.declare_token(keys.lockstep_consumer(svc.name))
         svc.run(h.step, params.period_s)
 
 

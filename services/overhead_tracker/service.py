@@ -12,6 +12,8 @@
   without a position where the presenter is tracked now).
 - Reference appearance: ``presenter.appearance_image`` (a frontal picture) from the config, or
   ``params.learn_at`` (a floor mark where the presenter stands at start), or learn_reference.
+- ``lockstep: true`` (opt-in; bench/handover.py): a lockstep consumer like the person trackers — it
+  acknowledges every frame pair after publishing that pair's Track3D.
 - A bad frame (wrong size, unknown pixel format, stale pair) is counted, reported as an ``Event``
   (kind ``bad_frame``, at most once per camera per ``bad_event_period_s``) and dropped; the
   service keeps running. Status changes are Events (``loss``, ``reacquired``, ``reference``…).
@@ -61,6 +63,10 @@ class Params(BaseModel):
     autostart: bool = True
     seed: int = 0
     bad_event_period_s: float = Field(5.0, gt=0)
+    # lockstep consumer (opt-in): acknowledge every frame pair after its Track3D, so the sim's
+    # clock waits for the overhead estimate as for the camera tracks and a closed-loop run repeats
+    # exactly; needs the pair on every frame (the sim's overhead_every 1)
+    lockstep: bool = False
 
 
 def tracker_params(p: Params, box_m, fps: float) -> OverheadParams:
@@ -115,6 +121,14 @@ class OverheadService:
             svc.subscribe(keys.frame(cam.id), schemas.Frame, self._on_frame)
         svc.subscribe(keys.OVERHEAD_COMMAND, schemas.OverheadCommand, self._on_command)
         svc.gauges["particles"] = float(params.particles)
+        self._ack_pub = None
+        if params.lockstep:
+            every = next((sv.params.get("overhead_every", 1) for sv in svc.studio.services if sv.kind == "sim"), 1)
+            if every != 1:
+                raise ConfigError(f"services[{svc.name}].params.lockstep needs the overhead pair on every frame; "
+                                  f"the sim renders it every {every} frames (sim params.overhead_every)")
+            self._ack_pub = svc.publisher(keys.lockstep_ack(svc.name))
+            svc.declare_token(keys.lockstep_consumer(svc.name))  # last: we can take frames now
 
     # ------------------------------------------------------------------ input
     def _bad(self, camera: str, reason: str) -> None:
@@ -194,7 +208,16 @@ class OverheadService:
             if pair is None:
                 self._cv.wait(wait_s)
                 pair = self._take_pair()
-        if pair is None or not self.running:
+        if pair is None:
+            return False
+        try:
+            return self._process(pair)
+        finally:
+            if self._ack_pub is not None:
+                self._ack_pub.put(schemas.LockstepAck(consumer=self.svc.name, seq=int(pair[0].seq)))
+
+    def _process(self, pair: list[schemas.Frame]) -> bool:
+        if not self.running:
             return False
         images = []
         for f in pair:
