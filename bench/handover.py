@@ -68,7 +68,7 @@ RANDOM_SPREAD_DEG = (50.0, 20.0, 20.0, 45.0, 30.0, 45.0)
 SCENARIOS = (("partial_occlusion", 275, 175), ("leave_and_return", 475, 150),
              ("distractor_crossing", 475, 125), ("startup_random", 175, 100))
 # the overhead tracker and the handover as lockstep consumers too: the sim's clock waits for their
-# estimates and commands, so a run repeats exactly (without, the timing of the handover's commands
+# estimates and commands, so a run repeats (without, the timing of the handover's commands
 # against the frames varied between runs: 3 and 4 false losses from the same code, 2026-12-14)
 LOCKSTEP_ALL = {"overhead": {"lockstep": True}, "handover": {"lockstep": True}}
 COLUMNS = ["scenario", "camera", "frames", "loss_delay_frames", "false_loss_per_1000",

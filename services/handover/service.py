@@ -21,7 +21,8 @@ The same holds at start-up and after a tracker restart: a tracker that reports `
 found by itself (its automatic face detection) is confirmed like any other initialization.
 
 With ``lockstep: true`` the handover is a lockstep consumer of the sim's clock (see
-:class:`HandoverParams`), which makes closed-loop benchmark runs repeat exactly.
+:class:`HandoverParams`): its commands no longer race the frames, so closed-loop benchmark runs
+repeat (measured: identical rows from two runs; the tracks still differ by ~1e-3 px).
 
 All timers run on the simulation/frame time the messages carry (``sim_time``: in lockstep the
 results do not depend on the machine's speed; with real cameras it is the frame clock), never on
@@ -74,8 +75,8 @@ class HandoverParams(BaseModel):
     max_init_joint_speed: float = Field(0.35, gt=0)  # rad/s, any joint
     # lockstep consumer (opt-in; bench/handover.py): acknowledge frame k once every camera's
     # Track2D of k is decided, so the sim's clock waits for the handover's commands, and decide on
-    # overhead estimates of earlier frames only (not on whether this frame's arrived first): a
-    # closed-loop run repeats exactly. A camera whose track does not come (its tracker is down)
+    # overhead estimates of earlier frames only (not on whether this frame's arrived first), so a
+    # closed-loop run repeats. A camera whose track does not come (its tracker is down)
     # is given up on after lockstep_wait_s of wall time.
     lockstep: bool = False
     lockstep_wait_s: float = Field(2.0, gt=0, le=60)

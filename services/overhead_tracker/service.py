@@ -64,8 +64,8 @@ class Params(BaseModel):
     seed: int = 0
     bad_event_period_s: float = Field(5.0, gt=0)
     # lockstep consumer (opt-in): acknowledge every frame pair after its Track3D, so the sim's
-    # clock waits for the overhead estimate as for the camera tracks and a closed-loop run repeats
-    # exactly; needs the pair on every frame (the sim's overhead_every 1)
+    # clock waits for the overhead estimate as for the camera tracks (a closed-loop run repeats);
+    # needs the pair on every frame (the sim's overhead_every 1)
     lockstep: bool = False
 
 
