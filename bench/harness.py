@@ -493,7 +493,6 @@ class StudioRun(_Recording):
                 self._sub(keys.robot_command(r.id), self._decoded(
                     schemas.RobotCommand, lambda m, k, w: per(self.robot_command, m.robot, Rec(w, m))))
 
-
         def on_alive(sample) -> None:
             name = keys.last_segment(sample.key_expr)
             with self._lock:
