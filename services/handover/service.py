@@ -97,10 +97,13 @@ def pose7_matrix(p: list[float]) -> np.ndarray:
     return T
 
 
-def _nearest(hist, t: float, max_dt: float):
-    """The entry of ``hist`` (deque of (time, item)) closest to ``t``, if within ``max_dt``."""
+def _nearest(hist, t: float, max_dt: float, before: float | None = None):
+    """The entry of ``hist`` (deque of (time, item)) closest to ``t``, if within ``max_dt``; with
+    ``before``, among the entries stamped earlier than that only."""
     best, best_dt = None, max_dt
     for ts, item in reversed(hist):
+        if before is not None and ts >= before:
+            continue
         dt = abs(ts - t)
         if dt <= best_dt:
             best, best_dt = item, dt
@@ -278,10 +281,8 @@ class Handover:
             self._ack_overdue()
 
     def _usable_overhead(self, t: float, max_dt: float) -> schemas.Track3D | None:
-        if self.p.lockstep:  # earlier frames only: not on whether this frame's estimate came first
-            rec = _nearest([e for e in self.overhead if e[0] < t - 1e-6], t, max_dt)
-        else:
-            rec = _nearest(self.overhead, t, max_dt)
+        # lockstep: earlier frames only, not on whether this frame's estimate came first
+        rec = _nearest(self.overhead, t, max_dt, before=t - 1e-6 if self.p.lockstep else None)
         if rec is None or rec[1]:
             return None
         return rec[0]
