@@ -165,6 +165,17 @@ def _save_frame(folder: Path, m: schemas.Frame) -> None:
         f.write(json.dumps(head) + "\n")
 
 
+def scenario_survey(scenario: str | Path) -> list[dict]:
+    """The handover's set survey (``set_pieces``) of a simulated scenario: the occluding pieces of
+    its set and props (robot_sim.world.set_survey), as a studio's engineers would enter them."""
+    from robot_sim.scenario import load_scenario
+    from robot_sim.world import PropSpec, set_survey
+
+    sc = load_scenario(str(scenario))
+    return set_survey(sc.set, [PropSpec(kind=q.kind, xy=q.xy, yaw_deg=q.yaw_deg, size=q.size, rgb=q.rgb, z=q.z,
+                                        seed=q.seed) for q in sc.props])
+
+
 class StudioRun(_Recording):
     """One ``studio up`` of a derived studio config, with an observer that records it.
 
@@ -173,7 +184,8 @@ class StudioRun(_Recording):
     services: names of ``deploy/studio.yaml``'s services to run (default: every one but ``api``).
     lockstep, scenario, seed, renderer: the sim's clock and scenario (a name or a YAML path).
     frames: stop the sim after this many frames (None: at the scenario's end).
-    params: per service name, params merged over the base config's (e.g. ``{"sim": {...}}``).
+    params: per service name, params merged over the base config's (e.g. ``{"sim": {...}}``);
+        the handover's ``set_pieces`` default to the scenario's survey (:func:`scenario_survey`).
     studio_overrides: top-level keys replaced in the derived config (e.g. ``rundown_file``).
     robot_states: "frame" keeps the states at frame times, "all" every 4 ms tick.
     record_commands: also record ``RobotCommand`` (large in lockstep: ten setpoints each).
@@ -281,6 +293,9 @@ class StudioRun(_Recording):
                 if self.lockstep:
                     p.setdefault("wait_consumers", consumers)
                     p.setdefault("lockstep_timeout_s", self.lockstep_timeout_s)
+            elif s["kind"] == "handover" and "set_pieces" not in self.params.get(s["name"], {}):
+                # the set survey of the scenario simulated, not the base config's (the demo set's)
+                s["params"]["set_pieces"] = scenario_survey(self.scenario_name)
         cfg["services"] = services
         cfg.update(copy.deepcopy(self.studio_overrides))
         path = self.dir / "studio.yaml"

@@ -44,7 +44,8 @@ def _settings(items: list[str]):
         known = {f.name for f in dataclasses.fields(PoseFilterSettings if target is filt else TrackerSettings)}
         if name not in known:
             raise ValueError(f"--set {item!r}: no setting {key!r}")
-        target[name] = yaml.safe_load(value)
+        v = yaml.safe_load(value)
+        target[name] = tuple(v) if isinstance(v, list) else v
     return TrackerSettings(filter=PoseFilterSettings(**{"motion_model": "brownian", **filt}), **top)
 
 

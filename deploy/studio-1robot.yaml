@@ -57,7 +57,7 @@ services:
 - {name: sim, kind: sim}
 - name: tracker_cam1
   kind: person_tracker
-  params: {camera: cam1, auto_redetect: false}
+  params: {camera: cam1, auto_redetect: false, ego_motion: true}
 - {name: overhead, kind: overhead_tracker, params: {learn_at: [0.0, 0.5, 0.0]}}
 - {name: handover, kind: handover}
 - name: controller_rx160l

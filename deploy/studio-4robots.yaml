@@ -100,10 +100,10 @@ services:
 - {name: sim, kind: sim}
 - name: tracker_cam1
   kind: person_tracker
-  params: {camera: cam1, auto_redetect: false}
+  params: {camera: cam1, auto_redetect: false, ego_motion: true}
 - name: tracker_cam2
   kind: person_tracker
-  params: {camera: cam2, auto_redetect: false}
+  params: {camera: cam2, auto_redetect: false, ego_motion: true}
 - {name: overhead, kind: overhead_tracker, params: {learn_at: [0.0, 0.5, 0.0]}}
 - {name: handover, kind: handover}
 - name: controller_rx160l
@@ -114,10 +114,10 @@ services:
   params: {robot: rx90}
 - name: tracker_cam3
   kind: person_tracker
-  params: {camera: cam3, auto_redetect: false}
+  params: {camera: cam3, auto_redetect: false, ego_motion: true}
 - name: tracker_cam4
   kind: person_tracker
-  params: {camera: cam4, auto_redetect: false}
+  params: {camera: cam4, auto_redetect: false, ego_motion: true}
 - name: controller_rx160l_b
   kind: robot_controller
   params: {robot: rx160l_b}

@@ -59,10 +59,18 @@ services:
   # auto_redetect off: the handover owns (re-)initialization (from the overhead estimate; face
   # detection on request when the overhead cannot help). The trackers' own face detection at
   # start-up raced it and locked onto clutter at 2x scale (bench/handover.py, 2026-12-14).
-  - {name: tracker_cam1, kind: person_tracker, params: {camera: cam1, auto_redetect: false}}
-  - {name: tracker_cam2, kind: person_tracker, params: {camera: cam2, auto_redetect: false}}
+  # ego_motion: the robot's reported camera rotation carries the track through the camera's own
+  # swings (re-framing after a re-acquire moves the image 15 px per frame; bench/handover.py)
+  - {name: tracker_cam1, kind: person_tracker, params: {camera: cam1, auto_redetect: false, ego_motion: true}}
+  - {name: tracker_cam2, kind: person_tracker, params: {camera: cam2, auto_redetect: false, ego_motion: true}}
   - {name: overhead, kind: overhead_tracker, params: {learn_at: [0.0, 0.5, 0.0]}}  # where the presenter opens the show
-  - {name: handover, kind: handover}
+  # the set survey: the pieces that can hide the presenter from a robot camera (here the demo
+  # show's flat; list your set's). No init while one hides him, re-anchor while he is in full view.
+  - name: handover
+    kind: handover
+    params:
+      set_pieces:
+        - {name: flat, shape: box, centre: [1.1, -0.7, 0.0], size: [0.45, 0.06, 2.0]}
   - {name: controller_rx160l, kind: robot_controller, params: {robot: rx160l}}
   - {name: controller_rx90, kind: robot_controller, params: {robot: rx90}}
   - {name: rundown, kind: rundown, params: {take_first: true, at_start: top}}  # the demo: every `studio up` plays the show from the top

@@ -166,6 +166,35 @@ class PropSpec:
 PROP_KINDS = ("box", "column", "plant", "desk", "chair", "stool", "sofa", "screen", "poster", "lamp", "shelf", "flat")
 
 
+def prop_set_pieces(spec: PropSpec) -> list[dict]:
+    """The occluding geometry of one prop as set pieces (services/handover/occlusion.py): what a
+    studio's set survey would list for the handover, built from the same dimensions as
+    :func:`build_prop`. Only the kinds that stand between the set and the robots and can hide a
+    standing presenter's head and shoulders (box, flat, column, plant, free-standing screen);
+    furniture below 1 m and wall items are left out."""
+    x, y = spec.xy
+    k = spec.kind
+    name = f"{k}@({x:.2f}, {y:.2f})"
+    if k in ("box", "flat"):
+        sx, sy, sz = spec.size or ((0.6, 0.6, 0.6) if k == "box" else (1.2, 0.08, 2.2))
+        return [{"name": name, "shape": "box", "centre": [x, y, spec.z], "size": [sx, sy, sz], "yaw_deg": spec.yaw_deg}]
+    if k == "column":
+        r, _, hgt = spec.size or (0.25, 0.25, 3.0)
+        return [{"name": name, "shape": "cylinder", "centre": [x, y, spec.z], "radius": r, "height": hgt}]
+    if k == "plant":
+        s = (spec.size or (1.0, 1.0, 1.0))[2]
+        out = [{"name": name, "shape": "cylinder", "centre": [x, y, spec.z], "radius": 0.2 * s, "height": 0.4 * s}]
+        for i, (dz, r) in enumerate(((0.7, 0.35), (1.05, 0.3), (1.35, 0.2))):
+            out.append({"name": name, "shape": "sphere", "centre": [x + 0.03 * i, y - 0.02 * i, spec.z + dz * s],
+                        "radius": r * s})
+        return out
+    if k == "screen" and spec.z <= 0:
+        sx, _, sz = spec.size or (1.6, 0.08, 0.9)
+        return [{"name": name, "shape": "box", "centre": [x, y, 1.6 - sz / 2 - 0.04], "size": [sx + 0.08, 0.08, sz + 0.08],
+                 "yaw_deg": spec.yaw_deg}]
+    return []
+
+
 def build_prop(scene: Scene, spec: PropSpec) -> list[int]:
     """Bodies of one prop, standing on the floor at ``xy`` (height ``z`` for wall items)."""
     x, y = spec.xy
@@ -273,6 +302,12 @@ class World:
     scene: Scene
     variant: str
     bodies: list[int] = field(default_factory=list)
+
+
+def set_survey(variant: str, extra_props: list[PropSpec] = ()) -> list[dict]:
+    """The set pieces (:func:`prop_set_pieces`) of the set ``variant`` and the scenario's props."""
+    props = cluttered_props() if variant == "cluttered" else []
+    return [piece for spec in list(props) + list(extra_props) for piece in prop_set_pieces(spec)]
 
 
 def build_world(scene: Scene, variant: str, extra_props: list[PropSpec] = ()) -> World:

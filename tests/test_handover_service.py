@@ -42,13 +42,12 @@ def test_pose7_matrix_round_trip():
         assert np.allclose(T[:3, 3], p[:3])
 
 
-@pytest.fixture
-def handover(router, client_factory):
+def _running_handover(router, client_factory, **params):
     studio = load_studio()
     cfg = ServiceConfig(name="handover", kind="handover", studio=studio,
                         zenoh=ZenohSettings(mode="client", connect=[router]))
     svc = Service(cfg, install_signals=False)
-    h = Handover(svc, HandoverParams(retry_s=0.05, redetect_after_s=0.1))
+    h = Handover(svc, HandoverParams(retry_s=0.05, redetect_after_s=0.1, **params))
     svc.subscribe(keys.TRACK3D, schemas.Track3D, h.on_track3d)
     svc.subscribe(keys.TRACK2D_ALL, schemas.Track2D, h.on_track2d)
     svc.subscribe(keys.ROBOT_STATE_ALL, schemas.RobotState, h.on_robot_state)
@@ -68,6 +67,21 @@ def handover(router, client_factory):
     yield user, got, studio
     svc.close()
     t.join(2)
+
+
+@pytest.fixture
+def handover(router, client_factory):
+    yield from _running_handover(router, client_factory)
+
+
+# a surveyed set: a flat 2 m in front of the FRONT camera, right of its axis (x 0.1 to 0.7)
+FLAT = {"name": "flat", "shape": "box", "centre": [0.4, -2.0, 0.0], "size": [0.6, 0.06, 2.2]}
+BEHIND_FLAT, IN_THE_OPEN = (0.8, 0.2), (-0.8, 0.2)
+
+
+@pytest.fixture
+def surveyed(router, client_factory):
+    yield from _running_handover(router, client_factory, set_pieces=[FLAT])
 
 
 def _put(session, key, msg):
@@ -259,3 +273,53 @@ def test_lockstep_handover_acks_each_frame_once_every_camera_is_decided(router, 
     finally:
         svc.close()
         t.join(2)
+
+
+def test_no_init_while_a_set_piece_hides_the_presenter_from_the_camera(surveyed):
+    user, got, studio = surveyed
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    assert f.projected(BEHIND_FLAT).in_view  # in the picture, but behind the flat
+    f.frames(10, BEHIND_FLAT, status="lost")
+    assert wait_for(lambda: any(e.kind == "occluded" for e in got["events"]), 5), got["events"]
+    ev = next(e for e in got["events"] if e.kind == "occluded")
+    assert "flat" in ev.reason and ev.data["visible"] < 0.85
+    assert not _inits(got)
+    f.frames(6, IN_THE_OPEN, status="lost")  # he steps out: the init follows at once
+    assert wait_for(lambda: _inits(got), 5), got["tracker"]
+    assert _inits(got)[0].x == pytest.approx(f.projected(IN_THE_OPEN).x, abs=1e-6)
+
+
+def test_coasting_in_full_view_is_reanchored_without_stopping_the_robot(surveyed):
+    user, got, studio = surveyed
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(10, IN_THE_OPEN)
+    p = f.projected(IN_THE_OPEN)
+    for sd in (0.12 * p.h, 0.17 * p.h):  # the tracker coasts (its fits refused), he is in plain view
+        f.frame(IN_THE_OPEN, likelihood=0.35, sd_x=sd)
+    assert wait_for(lambda: _inits(got), 5), got["tracker"]
+    assert not any(c.action == "stop" for c in got["tracker"])  # the track never stopped
+    assert _inits(got)[0].x == pytest.approx(p.x, abs=1e-6) and "re-anchor" in _inits(got)[0].reason
+    ev = next(e for e in got["events"] if e.kind == "reanchor")
+    assert ev.data["cause"] == "coasting"
+    assert not any(e.kind == "loss" for e in got["events"])
+    f.frames(8, IN_THE_OPEN)  # the new lock is confirmed like any other
+    assert wait_for(lambda: any(s.state == "tracking" for s in got["state"][-3:]), 3), got["state"]
+
+
+def test_coasting_behind_a_set_piece_is_a_loss(surveyed):
+    user, got, studio = surveyed
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(10, IN_THE_OPEN)
+    p = f.projected(BEHIND_FLAT)
+    for sd in (0.12 * p.h, 0.17 * p.h):  # he walked behind the flat: the same coasting is a loss
+        f.frame(BEHIND_FLAT, likelihood=0.35, sd_x=sd)
+    assert wait_for(lambda: any(c.action == "stop" for c in got["tracker"]), 5), got["tracker"]
+    assert not _inits(got) and not any(e.kind == "reanchor" for e in got["events"])
+
+
+def test_bad_set_piece_names_the_key():
+    from middleware.config import ConfigError, validate
+
+    with pytest.raises(ConfigError, match=r"set_pieces\[0\].*box needs a positive size"):
+        validate(HandoverParams, {"set_pieces": [{"shape": "box", "centre": [0, 0, 0]}]},
+                 "services[handover].params")

@@ -4,6 +4,7 @@ states, frame hooks run at exact sim times, and no process is left afterwards.""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import cv2
 import pytest
@@ -69,3 +70,27 @@ def test_bench_param_overrides_parse_and_name_the_bad_one():
     for bad in ("tracker_cam1=true", "ego_motion", ".x=1"):
         with pytest.raises(ValueError, match="SERVICE.KEY=VALUE"):
             parse_params([bad])
+
+
+def test_the_handover_gets_the_simulated_scenarios_set_survey():
+    """The derived config's handover surveys the scenario's set (its flat, not the demo set's);
+    a caller's own set_pieces win."""
+    import yaml
+
+    from bench.harness import DEFAULT_STUDIO
+
+    base = yaml.safe_load(Path(DEFAULT_STUDIO).read_text())
+    run = StudioRun(services=["sim", "handover"], scenario="partial_occlusion")
+    try:
+        _, cfg = run._derive(base, ["sim", "handover"])
+        pieces = next(s for s in cfg["services"] if s["kind"] == "handover")["params"]["set_pieces"]
+        assert any(p["name"].startswith("flat@(-0.55, -0.90)") for p in pieces), pieces
+        assert not any(p.get("centre") == [1.1, -0.7, 0.0] for p in pieces)  # the demo set's flat is not there
+    finally:
+        run.cleanup()
+    run = StudioRun(services=["sim", "handover"], scenario="greenwall_walk", params={"handover": {"set_pieces": []}})
+    try:
+        _, cfg = run._derive(base, ["sim", "handover"])
+        assert next(s for s in cfg["services"] if s["kind"] == "handover")["params"]["set_pieces"] == []
+    finally:
+        run.cleanup()

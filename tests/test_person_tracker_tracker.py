@@ -85,15 +85,21 @@ def test_likelihood_drops_when_the_presenter_is_hidden_and_the_tracker_coasts():
     assert np.hypot(*(back.pose[:2] - truth[:2])) < 2.0
 
 
+def _turned_presenter(turn: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(true pose, frame) of a blue omega turned by u = ``turn`` on a green screen, with noise."""
+    truth = np.array([320.0, 280.0, 110.0, 0.0])
+    rng = np.random.default_rng(seed)
+    img = np.empty(SIZE + (3,))
+    img[:] = (60, 170, 70)
+    m = render_mask(None, truth, SIZE, turn=turn)[..., None]
+    img = np.clip(img * (1 - m) + np.array([40.0, 70, 160]) * m + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+    return truth, img
+
+
 def test_turn_parameter_fits_a_presenter_turned_from_the_camera():
     """A turned presenter shows narrower shoulders and a wider head: with the turn fitted the
     pose stays unbiased, with the fixed frontal omega the scale is off."""
-    truth = np.array([320.0, 280.0, 110.0, 0.0])
-    rng = np.random.default_rng(0)
-    img = np.empty(SIZE + (3,))
-    img[:] = (60, 170, 70)
-    m = render_mask(None, truth, SIZE, turn=0.6)[..., None]
-    img = np.clip(img * (1 - m) + np.array([40.0, 70, 160]) * m + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+    truth, img = _turned_presenter(0.6, seed=0)
     model = CCDModel(OmegaShape.build())
     cov0 = np.diag([100.0, 100.0, 150.0, 0.01])
     fitted = ccd_fit(model, img, truth + [5.0, -5.0, 8.0, 0.0], cov0, turn=0.2, turn_sigma=0.3)
@@ -101,6 +107,25 @@ def test_turn_parameter_fits_a_presenter_turned_from_the_camera():
     assert fitted.turn == pytest.approx(0.6, abs=0.1)
     assert np.hypot(*(fitted.pose[:2] - truth[:2])) < 1.0 and abs(fitted.pose[2] / truth[2] - 1) < 0.01
     assert abs(frontal.pose[2] / truth[2] - 1) > 0.02
+
+
+def test_first_fit_after_an_init_tries_each_turn():
+    """An init does not know which way the presenter faces: seen in profile (u 0.85), the first fit
+    from the frontal omega alone lands off; with init_turns it starts from each turn and keeps
+    the best edge score."""
+    truth, img = _turned_presenter(0.85, seed=3)
+    start = truth + [10.0, 6.0, -12.0, 0.0]
+    errs = {}
+    for turns in ((0.0,), (0.0, 0.4, 0.8)):
+        trk = PersonTracker(TrackerSettings(init_turns=turns))
+        trk.init(start, 0.0)
+        est = trk.step(img, 0.04)
+        errs[turns] = (float(np.hypot(*(est.pose[:2] - truth[:2]))), abs(est.pose[2] / truth[2] - 1), trk.turn)
+    multi, single = errs[(0.0, 0.4, 0.8)], errs[(0.0,)]
+    assert multi[2] > 0.6, errs
+    assert multi[0] < single[0] and multi[1] < single[1], errs
+    with pytest.raises(ValueError, match="init_turns"):
+        TrackerSettings(init_turns=(0.0, 1.5))
 
 
 def test_init_from_faces_picks_the_candidate_nearest_the_hint():

@@ -16,6 +16,22 @@ watchdog (it reads the track status) holds the robot still, and re-initializes i
 2. the overhead tracker is lost too (for ``redetect_after_s``) → ``TrackerCommand(redetect)``:
    frontal-face detection in the tracker.
 
+With the set surveyed (``set_pieces``: the pieces that can stand between the set and the robots,
+:mod:`occlusion`; not in the paper) the handover also knows how much of the presenter each camera
+sees past the set:
+
+3. no init while less than ``init_min_visible`` of his head and shoulders is in that camera's line
+   of sight (Event ``occluded``): initialised then, the tracker learns the set piece;
+4. a *re-anchor* instead of a loss: when the monitor gives up a confirmed track for coasting or for
+   being off the overhead estimate (or a new lock off it, once) while the line of sight is clear
+   (≥ ``reanchor_min_visible``), the projection in view and the robot's joints slow, the handover
+   sends an init at the projection and no stop (Event ``reanchor``): the controller keeps framing,
+   the monitor confirms the new lock like any other. Not for the likelihood test (someone walking
+   in front collapses it, and the overhead does not see who), nor for an unconfirmed init.
+   Measured (bench/handover.py, 2026-12-14): the presenter turning in front of a busy set made
+   the tracker coast with him in full view (partial_occlusion cam2), and a face-detection lock at
+   1.7x scale was rejected as he walked back in (leave_and_return cam2): each a false loss before.
+
 The same holds at start-up and after a tracker restart: a tracker that reports ``initializing``
 (or ``lost`` by its own tests) is initialized from the overhead estimate, and a lock the tracker
 found by itself (its automatic face detection) is confirmed like any other initialization.
@@ -45,7 +61,8 @@ from middleware import keys, schemas
 from middleware.config import ConfigError, validate
 from middleware.service import Service, ServiceConfig, run_main
 
-from .loss import LossParams, LossTest, MonitorParams, TrackMonitor
+from .loss import LossParams, LossTest, MonitorDecision, MonitorParams, TrackMonitor
+from .occlusion import LineOfSight, SetPiece, line_of_sight
 from .projection import OmegaPose, project_presenter
 
 log = logging.getLogger("studio.handover")
@@ -53,6 +70,9 @@ log = logging.getLogger("studio.handover")
 # camera tracks: P_ref not below 0.3 (a lock on the presenter scores 0.5-0.9, see loss.py); no
 # self-recovery: a lost camera is re-initialized by the handover
 CAMERA_LOSS_DEFAULTS = {"p_ref_floor": 0.3, "recover_pct": None}
+# monitor causes a re-anchor may answer (the track is unsure, the presenter in full view); not the
+# likelihood test (a person walking in front), nor an unconfirmed init (that would loop)
+REANCHOR_CAUSES = ("coasting", "off_projection")
 
 
 class HandoverParams(BaseModel):
@@ -73,6 +93,19 @@ class HandoverParams(BaseModel):
     # no init while the robot sweeps (e.g. a look_at): the projection is stale within a frame and
     # the tracker could not follow an image moving that fast; retried after retry_s
     max_init_joint_speed: float = Field(0.35, gt=0)  # rad/s, any joint
+    # the set survey (occlusion.py): pieces that can hide the presenter from a robot camera. With
+    # it, no init while less than init_min_visible of his head and shoulders is in the camera's
+    # line of sight (an init then learns the piece), and a confirmed track that the coasting or
+    # distance test gives up while the line of sight is clear (≥ reanchor_min_visible) is
+    # re-anchored on the overhead estimate (an init without a stop: the robot keeps framing)
+    # instead of lost; so is a new lock (the tracker's face detection, an init) that the distance
+    # test finds away from the overhead estimate, once. None: the set is not surveyed, neither
+    # (a turn on a busy set and a flat sliding over the presenter look alike to the monitor);
+    # []: surveyed, nothing stands in the way.
+    set_pieces: list[SetPiece] | None = None
+    init_min_visible: float = Field(0.85, ge=0, le=1)
+    reanchor: bool = True
+    reanchor_min_visible: float = Field(0.95, ge=0, le=1)
     # lockstep consumer (opt-in; bench/handover.py): acknowledge frame k once every camera's
     # Track2D of k is decided, so the sim's clock waits for the handover's commands, and decide on
     # overhead estimates of earlier frames only (not on whether this frame's arrived first), so a
@@ -130,6 +163,7 @@ class CameraHandover:
     last_track: schemas.Track2D | None = None
     held: bool = False  # we stopped its tracker after a loss (the controller holds)
     begun: bool = False  # the monitor runs on the current lock
+    reanchored: bool = False  # the current lock is a re-anchor, not yet confirmed (no second one)
 
 
 class Handover:
@@ -225,6 +259,9 @@ class Handover:
                 self._set(cam, "reinitializing", "", "")
         var_x = t.covariance[0] if t.covariance else 0.0
         md = cam.monitor.update(t.likelihood, t.x, t.y, t.h, var_x, self._projection(cam, now))
+        if (md.changed and md.cause in REANCHOR_CAUSES and not cam.reanchored
+                and (cam.state == "tracking" or md.cause == "off_projection") and self._reanchor(cam, now, md)):
+            return
         if md.lost:
             # the tracker follows something else (an occluder, the background, another person):
             # stop it so the controller's watchdog holds the robot, then re-initialize
@@ -240,7 +277,7 @@ class Handover:
         elif not md.confirming and cam.state != "tracking":
             self._set(cam, "tracking", "reacquired", f"{cam.camera} tracking again", self._latency(cam, now),
                       sim_time=now)
-            cam.held, cam.lost_at, cam.unusable_since = False, None, None
+            cam.held, cam.lost_at, cam.unusable_since, cam.reanchored = False, None, None, False
 
     # -- lockstep ---------------------------------------------------------------
     def _decided(self, camera: str, seq: int) -> None:
@@ -297,6 +334,50 @@ class Handover:
                                  (ov.x, ov.y, ov.z), self.height_m)
         return pose if pose.depth_m > 0.05 else None
 
+    def _sight(self, state: schemas.RobotState, ov: schemas.Track3D) -> LineOfSight:
+        """How much of the presenter the camera of ``state`` sees past the surveyed set pieces."""
+        return line_of_sight(state.camera_pose[:3], (ov.x, ov.y, ov.z), self.height_m, self.p.set_pieces)
+
+    def _init_target(self, cam: CameraHandover, now: float) -> tuple[schemas.Track3D, schemas.RobotState] | None:
+        """The fresh overhead estimate and the robot's newest state, if an init may use them."""
+        ov = self._usable_overhead(now, self.p.overhead_max_age_s)
+        hist = self.robot_states.get(cam.robot)
+        if ov is None or not hist or now - hist[-1][0] > self.p.robot_state_max_age_s:
+            return None
+        return ov, hist[-1][1]
+
+    def _reanchor(self, cam: CameraHandover, now: float, md: MonitorDecision) -> bool:
+        """Re-initialize a track that the monitor gives up (a confirmed one coasting or off the
+        overhead estimate; a new lock off it) on the overhead estimate without stopping it, when
+        the surveyed set leaves the presenter in full view: his outline is what the tracker lost,
+        not the presenter. The robot keeps framing; the new lock is confirmed like any other."""
+        if not self.p.reanchor or self.p.set_pieces is None:
+            return False
+        got = self._init_target(cam, now)
+        if got is None:
+            return False
+        ov, state = got
+        if max((abs(v) for v in state.qd), default=0.0) > self.p.max_init_joint_speed:
+            return False
+        sight = self._sight(state, ov)
+        if sight.visible < self.p.reanchor_min_visible:
+            return False
+        pose = project_presenter(pose7_matrix(state.camera_pose), state.zoom_hfov_deg, cam.width, cam.height,
+                                 (ov.x, ov.y, ov.z), self.height_m, margin_px=self.p.margin_px)
+        if not (pose.in_view and pose.h > 4):
+            return False
+        self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
+            camera=cam.camera, action="init", x=pose.x, y=pose.y, h=pose.h, theta=pose.theta,
+            reason=f"re-anchor on the overhead tracker ({md.cause})"))
+        cam.begun, cam.reanchored = False, True  # the monitor confirms the new lock over its first frames
+        cam.last_attempt = now
+        self.svc.counters["reanchors"] += 1
+        self._set(cam, "reinitializing", "reanchor",
+                  f"{cam.camera}: {md.reason}; presenter in view ({sight.visible:.0%} past the set), "
+                  f"re-anchored on the overhead at ({pose.x:.0f}, {pose.y:.0f}) h {pose.h:.0f} px",
+                  sim_time=now, data={"cause": md.cause})
+        return True
+
     def _latency(self, cam: CameraHandover, now: float) -> float | None:
         return (now - cam.lost_at) * 1000.0 if cam.lost_at is not None else None
 
@@ -336,6 +417,14 @@ class Handover:
             return
         pose = project_presenter(pose7_matrix(state.camera_pose), state.zoom_hfov_deg, cam.width, cam.height,
                                  (ov.x, ov.y, ov.z), self.height_m, margin_px=self.p.margin_px)
+        if pose.in_view and pose.h > 4 and self.p.set_pieces:
+            sight = self._sight(state, ov)
+            if sight.visible < self.p.init_min_visible:  # an init now would learn the set piece
+                self.svc.counters["init_deferred_occluded"] += 1
+                self._set(cam, "lost" if cam.state == "lost" else "searching", "occluded",
+                          f"{cam.camera}: presenter behind {sight.blocked_by} in this camera's line of sight, "
+                          f"init deferred", latency, sim_time=now, data={"visible": round(sight.visible, 2)})
+                return
         cam.last_attempt = now
         if pose.in_view and pose.h > 4:
             self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(

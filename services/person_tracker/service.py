@@ -69,6 +69,7 @@ class Params(BaseModel):
     redetect_every: int = Field(5, ge=1)                 # … on every N-th frame
     redetect_frames: int = Field(50, ge=1)               # a redetect command tries this many frames
     lost_likelihood: float = Field(0.0, ge=0.0, lt=1.0)  # > 0: tracker itself declares loss below it
+    init_turns: list[float] = Field([0.0, 0.4, 0.8], min_length=1)  # first fit after an init from each (tracker.py)
     backend: Literal["auto", "numpy", "numba"] = "auto"
     threads: int = Field(1, ge=1)                        # OpenCV threads (face detection)
     use_intrinsics: bool = True                          # the frames' fx, fy, cx, cy: a zoom is a known input
@@ -108,7 +109,8 @@ class TrackerApp:
         cv2.setNumThreads(params.threads)
         pres = studio.presenter
         settings = TrackerSettings(filter=PoseFilterSettings(motion_model=params.motion_model),
-                                   backend=params.backend, lost_likelihood=params.lost_likelihood)
+                                   backend=params.backend, lost_likelihood=params.lost_likelihood,
+                                   init_turns=tuple(params.init_turns))
         self.tracker = PersonTracker(settings, OmegaProportions.from_presenter(pres.build))
         self.faces = FaceDetector(mapping=FaceBoxMapping())
         if not params.autostart:

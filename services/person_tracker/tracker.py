@@ -26,7 +26,12 @@ the presenter's appearance along the contour is learnt on the first frame after 
 within ``appearance_gate`` of its first value); the presenter's turn u is fitted with the pose
 and carried to the next frame; and an *occlusion test* refuses a CCD pose whose likelihood is
 below ``occlusion_ratio`` of the reference — a prop or a person in front, or the presenter gone —
-so the filter coasts on its prediction instead of following the occluder.
+so the filter coasts on its prediction instead of following the occluder. The first fit after
+an initialization starts from each turn of ``init_turns`` (0, 0.4, 0.8) and keeps the best edge
+score: an init from the overhead estimate or a face does not know which way the presenter faces,
+and the frontal omega fitted onto a presenter seen in profile shrinks to 0.7–0.8 of his h
+(measured, bench/handover.py leave_and_return cam2 as he walks back in; from the three turns the
+same init converged within 0.02·h in two frames, bench.replay).
 
 Known camera motion (an addition): with a :class:`~kalman.CameraView` per frame the state is
 carried through the camera's zoom and turn before the prediction. While the tracker coasts on
@@ -83,6 +88,10 @@ class TrackerSettings:
     interior_appearance: bool = True  # the published P(z | s̄) includes the interior colour match A(s)
     interior_rate: float = 0.2       # per-frame adaptation of the reference's interior cells …
     interior_gate: float = 0.3       # … only while A(s̄) ≥ this and the fit was not refused
+    # the first fit after an initialization starts from each of these turns u and keeps the one
+    # with the best edge score: an init (from the overhead, from a face) does not know which way
+    # the presenter faces, and fitted frontal onto a presenter seen in profile the omega shrinks
+    init_turns: tuple[float, ...] = (0.0, 0.4, 0.8)
 
     def __post_init__(self) -> None:
         if self.contour_points < 8 or self.contour_points % 2:
@@ -97,6 +106,8 @@ class TrackerSettings:
             raise ValueError("interior_rate and interior_gate must be in [0, 1]")
         if not 0 <= self.min_valid_fraction <= 1 or not 0 <= self.lost_likelihood < 1:
             raise ValueError("min_valid_fraction must be in [0, 1] and lost_likelihood in [0, 1)")
+        if not self.init_turns or not all(0 <= u <= 1 for u in self.init_turns):
+            raise ValueError(f"init_turns must be one or more turns u = sin²φ in [0, 1], got {self.init_turns!r}")
 
 
 @dataclass(frozen=True)
@@ -213,6 +224,26 @@ class PersonTracker:
                                                   st.appearance_rate if band else 0.0,
                                                   st.interior_rate if inner else 0.0)
 
+    def _first_fit(self, image: np.ndarray, prior: np.ndarray, cov0: np.ndarray, res):
+        """The first fit after an initialization: the best of the fits from each ``init_turns``
+        (edge score at the fitted pose, no reference yet). ``res`` is the fit from the current turn."""
+        st = self.settings
+
+        def score(r) -> float:
+            if not self._pose_ok(r.pose, image.shape) or r.valid_fraction < st.min_valid_fraction:
+                return -1.0
+            return ccd_likelihood(self.model, image, r.pose, None, r.turn, interior=False)[0]
+
+        best, best_score = res, score(res)
+        for u in st.init_turns:
+            if u == self.turn:
+                continue
+            r = ccd_fit(self.model, image, prior, cov0, None, turn=u, turn_sigma=st.turn_sigma)
+            sc = score(r)
+            if sc > best_score:
+                best, best_score = r, sc
+        return best
+
     def _follow_camera(self, view: CameraView | None) -> None:
         """Carry the state through the camera's zoom and turn since the last frame (known inputs).
         An unknown rotation (None) counts as unchanged: the last known one is kept as the
@@ -259,6 +290,8 @@ class PersonTracker:
         cov0 = prior_cov + np.diag(floor)
         res = ccd_fit(self.model, image, prior, cov0, self.reference, turn=self.turn,
                       turn_sigma=st.turn_sigma)
+        if self.reference is None and len(st.init_turns) > 1:
+            res = self._first_fit(image, prior, cov0, res)
         z = res.pose
         accepted = False
         if self._pose_ok(z, image.shape) and res.valid_fraction >= st.min_valid_fraction:
