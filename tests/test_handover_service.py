@@ -323,3 +323,13 @@ def test_bad_set_piece_names_the_key():
     with pytest.raises(ConfigError, match=r"set_pieces\[0\].*box needs a positive size"):
         validate(HandoverParams, {"set_pieces": [{"shape": "box", "centre": [0, 0, 0]}]},
                  "services[handover].params")
+
+
+def test_a_presenter_partly_behind_a_set_piece_is_still_initialized(surveyed):
+    """Standing with a shoulder behind the flat (~78 % of head and shoulders in sight, above
+    init_min_visible) he is still to be framed: the init goes out."""
+    user, got, studio = surveyed
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(8, (0.12, 0.2), status="lost")
+    assert wait_for(lambda: _inits(got), 5), got["events"]
+    assert not any(e.kind == "occluded" for e in got["events"])

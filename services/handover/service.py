@@ -95,7 +95,8 @@ class HandoverParams(BaseModel):
     max_init_joint_speed: float = Field(0.35, gt=0)  # rad/s, any joint
     # the set survey (occlusion.py): pieces that can hide the presenter from a robot camera. With
     # it, no init while less than init_min_visible of his head and shoulders is in the camera's
-    # line of sight (an init then learns the piece), and a confirmed track that the coasting or
+    # line of sight (an init at 0.5 learnt half a flat; one standing 70 % visible at his mark is
+    # still to be framed: integration_show cam2), and a confirmed track that the coasting or
     # distance test gives up while the line of sight is clear (≥ reanchor_min_visible) is
     # re-anchored on the overhead estimate (an init without a stop: the robot keeps framing)
     # instead of lost; so is a new lock (the tracker's face detection, an init) that the distance
@@ -103,7 +104,7 @@ class HandoverParams(BaseModel):
     # (a turn on a busy set and a flat sliding over the presenter look alike to the monitor);
     # []: surveyed, nothing stands in the way.
     set_pieces: list[SetPiece] | None = None
-    init_min_visible: float = Field(0.85, ge=0, le=1)
+    init_min_visible: float = Field(0.6, ge=0, le=1)
     reanchor: bool = True
     reanchor_min_visible: float = Field(0.95, ge=0, le=1)
     # lockstep consumer (opt-in; bench/handover.py): acknowledge frame k once every camera's

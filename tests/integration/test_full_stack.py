@@ -128,7 +128,7 @@ def test_4_put_roi_is_applied(studio, api):
 def test_5_occlusion_loss_handover_reacquire(studio, api):
     """The presenter walks behind the flat: cam1 loses him and re-acquires within 1 s."""
     assert studio.wait_sim_time(27.0, 600)
-    rows = _truth(studio, "cam1", 17.0, 27.0)
+    rows = _truth(studio, "cam1", 15.0, 27.0)  # he leaves for the flat at 15 s (integration_show.yaml)
     hidden = [m for m in rows if m.visible_fraction < 0.3]
     assert hidden, "the flat never hid the presenter from cam1 (scenario geometry)"
     t_hidden = hidden[0].sim_time
