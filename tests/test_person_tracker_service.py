@@ -279,3 +279,11 @@ def test_service_follows_a_fast_pan_with_the_robots_camera_pose(tracker_app, cli
         assert err.max() < 2.0 and svc.counters["robot_states_missing"] == 0
     else:
         assert err.mean() > 20.0
+
+
+def test_a_bad_init_turn_names_its_key():
+    from middleware.config import validate
+    from services.person_tracker.service import Params
+
+    with pytest.raises(ConfigError, match=r"services\[tracker_cam1\]\.params: init_turns\[1\]"):
+        validate(Params, {"camera": "cam1", "init_turns": [0.0, 1.5]}, "services[tracker_cam1].params")

@@ -117,9 +117,9 @@ def _hits_cylinder(o: np.ndarray, d: np.ndarray, p: SetPiece) -> np.ndarray:
     disc = b * b - 4 * a * c
     ok = (disc >= 0) & (a > 1e-12)
     sq = np.sqrt(np.where(ok, disc, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t0 = np.where(ok, (-b - sq) / (2 * a), np.inf)
-        t1 = np.where(ok, (-b + sq) / (2 * a), -np.inf)
+    a_ = np.where(ok, a, 1.0)
+    t0 = np.where(ok, (-b - sq) / (2 * a_), 1.0)  # a miss: the empty interval [1, 0]
+    t1 = np.where(ok, (-b + sq) / (2 * a_), 0.0)
     # clip the in-circle interval to t in (0, 1) and check the height along it (z is linear in t)
     lo, hi = np.maximum(t0, 0.0), np.minimum(t1, 1.0 - 1e-6)
     z_lo = o[:, 2] + lo * d[:, 2] - cz

@@ -28,7 +28,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import cv2
 import numpy as np
@@ -69,7 +69,7 @@ class Params(BaseModel):
     redetect_every: int = Field(5, ge=1)                 # … on every N-th frame
     redetect_frames: int = Field(50, ge=1)               # a redetect command tries this many frames
     lost_likelihood: float = Field(0.0, ge=0.0, lt=1.0)  # > 0: tracker itself declares loss below it
-    init_turns: list[float] = Field([0.0, 0.4, 0.8], min_length=1)  # first fit after an init from each (tracker.py)
+    init_turns: list[Annotated[float, Field(ge=0.0, le=1.0)]] = Field([0.0, 0.4, 0.8], min_length=1)  # first fit after an init from each u (tracker.py)
     backend: Literal["auto", "numpy", "numba"] = "auto"
     threads: int = Field(1, ge=1)                        # OpenCV threads (face detection)
     use_intrinsics: bool = True                          # the frames' fx, fy, cx, cy: a zoom is a known input
