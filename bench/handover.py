@@ -9,7 +9,9 @@ presenter stands at the set centre and both robots start from random joint poses
 each joint uniform within ±``RANDOM_SPREAD_DEG`` of home, clipped to the joint limits; random
 zoom 20–50°), commanded only over Zenoh (``mode: external``). The trackers, the controllers, the
 overhead tracker and the handover are all lockstep consumers (the last two with ``lockstep: true``):
-the sim's clock waits for every estimate and command of a frame, so a run repeats.
+the sim's clock waits for every estimate and command of a frame, so a run repeats. The handover
+has the scenario's set survey (``set_pieces``, bench.harness.scenario_survey), the trackers the
+studio config's ``ego_motion``.
 
 Rows per scenario × camera (../shared/BENCHMARKS.md, handover), all against the simulator's truth
 (frames matched by sequence number; "tracking" = the camera's Track2D status, which is what the
