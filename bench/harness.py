@@ -169,11 +169,10 @@ def scenario_survey(scenario: str | Path) -> list[dict]:
     """The handover's set survey (``set_pieces``) of a simulated scenario: the occluding pieces of
     its set and props (robot_sim.world.set_survey), as a studio's engineers would enter them."""
     from robot_sim.scenario import load_scenario
-    from robot_sim.world import PropSpec, set_survey
+    from robot_sim.world import set_survey
 
     sc = load_scenario(str(scenario))
-    return set_survey(sc.set, [PropSpec(kind=q.kind, xy=q.xy, yaw_deg=q.yaw_deg, size=q.size, rgb=q.rgb, z=q.z,
-                                        seed=q.seed) for q in sc.props])
+    return set_survey(sc.set, [q.spec() for q in sc.props])
 
 
 class StudioRun(_Recording):

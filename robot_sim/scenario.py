@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from middleware.config import ConfigError, load_yaml, validate
 
-from .world import FLOOR_X, FLOOR_Y, PROP_KINDS
+from .world import FLOOR_X, FLOOR_Y, PROP_KINDS, PropSpec
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -93,6 +93,11 @@ class PropSpecModel(_Strict):
     rgb: RGB | None = None
     z: float = Field(0.0, ge=0.0, le=4.5)
     seed: int = 0
+
+    def spec(self) -> PropSpec:
+        """The world builder's prop (robot_sim.world)."""
+        return PropSpec(kind=self.kind, xy=self.xy, yaw_deg=self.yaw_deg, size=self.size, rgb=self.rgb, z=self.z,
+                        seed=self.seed)
 
     @model_validator(mode="after")
     def _check(self) -> "PropSpecModel":

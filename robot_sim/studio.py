@@ -30,7 +30,7 @@ from .rig import TRUE_OVERHEAD, OverheadTruth, true_overhead
 from .robot import TICK_S, Fault, SimRobot
 from .scenario import ActionSpec, PersonSpec, RobotScript, Scenario, load_scenario
 from .truth import reference_pose, visible_fraction
-from .world import PropSpec, Scene, build_world
+from .world import Scene, build_world
 
 log = logging.getLogger("robot_sim.studio")
 OPERATOR_OMEGA = 2 * math.pi * 1.2  # rad/s: bandwidth of a scripted camera operator's setpoints
@@ -107,9 +107,7 @@ class Studio:
         self._queued: dict[str, collections.deque] = {}
         self._connect()  # fresh clients: resetSimulation corrupts the EGL plugin's scene
         self.scene = Scene(self.client)
-        props = [PropSpec(kind=q.kind, xy=q.xy, yaw_deg=q.yaw_deg, size=q.size, rgb=q.rgb, z=q.z, seed=q.seed)
-                 for q in sc.props]
-        self.world = build_world(self.scene, sc.set, props)
+        self.world = build_world(self.scene, sc.set, [q.spec() for q in sc.props])
         base_look = Appearance.from_config(cfg.presenter)
         self.presenter = Person(self.scene, _appearance(sc.presenter, base_look), "presenter")
         self.presenter_script = Script(sc.presenter.start, sc.presenter.start_yaw_deg, _actions(sc.presenter),

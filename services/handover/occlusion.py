@@ -10,7 +10,7 @@ cylinders and spheres in the world frame, the way a studio's set model already l
 virtual-studio graphics — the handover can tell how much of the presenter's head and shoulders a
 camera sees before it acts.
 
-:func:`visible_fraction` estimates the share of the head-and-shoulders silhouette (the truth's
+:func:`line_of_sight` estimates the share of the head-and-shoulders silhouette (the truth's
 definition, robot_sim/truth.py: head, neck and the chest down to 0.16 m below the shoulder line)
 that no set piece hides: ``SAMPLES`` points on a vertical patch through the neck point, square to
 the line of sight, each tested by a ray from the camera centre (slab test for yawed boxes,
@@ -164,7 +164,3 @@ def line_of_sight(camera_pos, position, height_m: float, pieces: Sequence[SetPie
             worst, worst_n = p.label, n
         blocked |= hit
     return LineOfSight(float(1.0 - blocked.mean()), worst)
-
-
-def visible_fraction(camera_pos, position, height_m: float, pieces: Sequence[SetPiece]) -> float:
-    return line_of_sight(camera_pos, position, height_m, pieces).visible

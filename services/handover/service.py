@@ -339,13 +339,23 @@ class Handover:
         """How much of the presenter the camera of ``state`` sees past the surveyed set pieces."""
         return line_of_sight(state.camera_pose[:3], (ov.x, ov.y, ov.z), self.height_m, self.p.set_pieces)
 
-    def _init_target(self, cam: CameraHandover, now: float) -> tuple[schemas.Track3D, schemas.RobotState] | None:
-        """The fresh overhead estimate and the robot's newest state, if an init may use them."""
-        ov = self._usable_overhead(now, self.p.overhead_max_age_s)
+    def _fresh_state(self, cam: CameraHandover, now: float) -> schemas.RobotState | None:
+        """The robot's newest state, if not older than ``robot_state_max_age_s``."""
         hist = self.robot_states.get(cam.robot)
-        if ov is None or not hist or now - hist[-1][0] > self.p.robot_state_max_age_s:
-            return None
-        return ov, hist[-1][1]
+        return hist[-1][1] if hist and now - hist[-1][0] <= self.p.robot_state_max_age_s else None
+
+    def _moving(self, state: schemas.RobotState) -> bool:
+        """A joint faster than an init allows (the projection would be stale within a frame)."""
+        return max((abs(v) for v in state.qd), default=0.0) > self.p.max_init_joint_speed
+
+    def _init_pose(self, cam: CameraHandover, state: schemas.RobotState, ov: schemas.Track3D) -> OmegaPose:
+        """The overhead estimate projected into the camera of ``state``, ``margin_px`` inside the image."""
+        return project_presenter(pose7_matrix(state.camera_pose), state.zoom_hfov_deg, cam.width, cam.height,
+                                 (ov.x, ov.y, ov.z), self.height_m, margin_px=self.p.margin_px)
+
+    def _send_init(self, cam: CameraHandover, pose: OmegaPose, reason: str) -> None:
+        self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
+            camera=cam.camera, action="init", x=pose.x, y=pose.y, h=pose.h, theta=pose.theta, reason=reason))
 
     def _reanchor(self, cam: CameraHandover, now: float, md: MonitorDecision) -> bool:
         """Re-initialize a track that the monitor gives up (a confirmed one coasting or off the
@@ -354,22 +364,17 @@ class Handover:
         not the presenter. The robot keeps framing; the new lock is confirmed like any other."""
         if not self.p.reanchor or self.p.set_pieces is None:
             return False
-        got = self._init_target(cam, now)
-        if got is None:
-            return False
-        ov, state = got
-        if max((abs(v) for v in state.qd), default=0.0) > self.p.max_init_joint_speed:
+        ov = self._usable_overhead(now, self.p.overhead_max_age_s)
+        state = self._fresh_state(cam, now)
+        if ov is None or state is None or self._moving(state):
             return False
         sight = self._sight(state, ov)
         if sight.visible < self.p.reanchor_min_visible:
             return False
-        pose = project_presenter(pose7_matrix(state.camera_pose), state.zoom_hfov_deg, cam.width, cam.height,
-                                 (ov.x, ov.y, ov.z), self.height_m, margin_px=self.p.margin_px)
+        pose = self._init_pose(cam, state, ov)
         if not (pose.in_view and pose.h > 4):
             return False
-        self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
-            camera=cam.camera, action="init", x=pose.x, y=pose.y, h=pose.h, theta=pose.theta,
-            reason=f"re-anchor on the overhead tracker ({md.cause})"))
+        self._send_init(cam, pose, f"re-anchor on the overhead tracker ({md.cause})")
         cam.begun, cam.reanchored = False, True  # the monitor confirms the new lock over its first frames
         cam.last_attempt = now
         self.svc.counters["reanchors"] += 1
@@ -408,16 +413,14 @@ class Handover:
                       sim_time=now)
             return
         cam.unusable_since = None
-        hist = self.robot_states.get(cam.robot)
-        if not hist or now - hist[-1][0] > self.p.robot_state_max_age_s:
+        state = self._fresh_state(cam, now)
+        if state is None:
             self.svc.counters["no_robot_state"] += 1
             return
-        state = hist[-1][1]
-        if max((abs(v) for v in state.qd), default=0.0) > self.p.max_init_joint_speed:
+        if self._moving(state):
             self.svc.counters["init_deferred_moving"] += 1
             return
-        pose = project_presenter(pose7_matrix(state.camera_pose), state.zoom_hfov_deg, cam.width, cam.height,
-                                 (ov.x, ov.y, ov.z), self.height_m, margin_px=self.p.margin_px)
+        pose = self._init_pose(cam, state, ov)
         if pose.in_view and pose.h > 4 and self.p.set_pieces:
             sight = self._sight(state, ov)
             if sight.visible < self.p.init_min_visible:  # an init now would learn the set piece
@@ -428,9 +431,7 @@ class Handover:
                 return
         cam.last_attempt = now
         if pose.in_view and pose.h > 4:
-            self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
-                camera=cam.camera, action="init", x=pose.x, y=pose.y, h=pose.h, theta=pose.theta,
-                reason="handover from the overhead tracker"))
+            self._send_init(cam, pose, "handover from the overhead tracker")
             if cam.held:  # init first, then start: a frame in between still finds it stopped
                 self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
                     camera=cam.camera, action="start", reason="handover from the overhead tracker"))
