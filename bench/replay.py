@@ -7,7 +7,8 @@ fresh :class:`~services.person_tracker.tracker.PersonTracker` with the live serv
 applying the run's re-initialisations (at the frame the tracker reported them) and its stops and
 starts, and prints per frame what the handover saw and what the tracker knew: status, whether the
 CCD pose was taken, the published likelihood (and the one recorded live — they agree between
-re-initialisations), edge score and interior match, errors against the truth.
+re-initialisations), edge score and interior match, errors against the truth, the head's identity
+score (identity.py).
 
     python -m bench.replay DIR/handover_partial_occlusion.pkl DIR/handover_partial_occlusion_frames cam2 \\
         --frames 100 140 [--free-from 110] [--set occlusion_ratio=0.4] [--ego-motion]
@@ -127,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
               f"P {est.likelihood:.3f} (live {live:.3f}) edge {edge:.3f} A {match:.3f} "
               f"edge@truth {at_truth:.3f} ref {trk._reference_likelihood:.3f} turn {trk.turn:.2f} "
               f"err {math.hypot(est.pose[0] - m.x, est.pose[1] - m.y) / m.h:.2f}h fit {zerr:.2f}h "
-              f"h/h_true {est.pose[2] / m.h:.2f}")
+              f"h/h_true {est.pose[2] / m.h:.2f} identity {'-' if est.identity is None else f'{est.identity:.3f}'}")
     print(f"frames whose likelihood differs from the live one by > 1e-3 (before --free-from): {differ}",
           file=sys.stderr)
     return 0

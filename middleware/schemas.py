@@ -188,6 +188,7 @@ class Track2D(_Msg, frozen=True):
     iterations: int = 0
     vx: float = 0.0  # image-plane velocity estimate, px/s (constant-velocity model; 0 for Brownian)
     vy: float = 0.0
+    identity: float | None = None  # the head's NCC with the presenter's (person_tracker/identity.py); None: not compared
 
 
 class Track3D(_Msg, frozen=True):

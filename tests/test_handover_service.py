@@ -103,7 +103,7 @@ class Feeder:
         return project_presenter(pose7_matrix(self.pose7), self.hfov, 640, 480, (xy[0], xy[1], 0.0), self.height_m)
 
     def frame(self, presenter_xy, status="tracking", track=None, likelihood=0.8, sd_x=1.0,
-              overhead_status="tracking", wall_sleep=0.03):
+              overhead_status="tracking", wall_sleep=0.03, identity=None):
         """One frame; ``track`` = (x, y, h) of cam1's track (default: on the projected presenter)."""
         k, t = self.k, self.k * self.dt
         self.k += 1
@@ -122,7 +122,7 @@ class Feeder:
         cov[0] = cov[5] = sd_x * sd_x
         _put(self.user, keys.track2d("cam1"), schemas.Track2D(
             camera="cam1", frame_seq=k, sim_time=t, wall_time=time.time(), x=track[0], y=track[1], h=track[2],
-            theta=0.0, covariance=cov, likelihood=likelihood, status=status))
+            theta=0.0, covariance=cov, likelihood=likelihood, status=status, identity=identity))
         time.sleep(wall_sleep)
 
     def frames(self, n, *a, **kw):
@@ -150,6 +150,19 @@ def test_lost_camera_is_initialized_from_the_overhead_projection(handover):
     ev = [e for e in got["events"] if e.kind == "reacquired" and e.camera == "cam1"]
     assert ev and ev[0].latency_ms is not None and ev[0].latency_ms == pytest.approx(
         (8 + 3) * 40.0, abs=2 * 40.0 + 1e-6)  # frame time since the loss, not wall time
+
+
+def test_a_swap_reported_by_the_tracker_is_a_loss_naming_the_head_identity(handover):
+    """A look-alike on her mark: the tracker's head-identity test reports lost (likelihood still
+    high); the handover declares the loss, says why, and re-initializes at the projection."""
+    user, got, studio = handover
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    f.frames(10, (0.3, 0.2), identity=0.97)
+    assert wait_for(lambda: any(s.state == "tracking" for s in got["state"]), 3)
+    f.frames(4, (0.3, 0.2), status="lost", likelihood=0.6, identity=0.31)
+    assert wait_for(lambda: _inits(got), 5), got
+    loss = [e for e in got["events"] if e.kind == "loss" and e.camera == "cam1"]
+    assert loss and "head identity 0.31" in loss[0].reason and loss[0].data["identity"] == pytest.approx(0.31)
 
 
 def test_restarted_tracker_coming_back_initializing_is_initialized(handover):

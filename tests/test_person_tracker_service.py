@@ -129,6 +129,8 @@ def test_service_tracks_a_recorded_stream_in_lockstep(tracker_app, client_factor
         assert np.hypot(t.x - truth[0], t.y - truth[1]) < 0.05 * truth[2]
         assert abs(t.h / truth[2] - 1) < 0.05
         assert 0.5 < t.likelihood < 1.0 and len(t.covariance) == 16 and t.iterations > 0
+    # the head-identity score (identity.py) goes out with the track: her head, frame after frame
+    assert tracks[0].identity is None and all(tracks[k].identity > 0.9 for k in range(2, n))
     assert inbox.events_of("reinit"), "the init command produced no event"
     live_sub.undeclare()
 

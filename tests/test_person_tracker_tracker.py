@@ -255,7 +255,8 @@ def test_published_likelihood_drops_when_another_person_takes_the_presenters_pla
     ratio = _loss_ratio(trk, frames)
     assert min(ratio[:10]) > 0.9
     assert ratio[10] < 0.1
-    assert trk.status == "tracking" and trk._last.accepted  # an outline is still there: fits are taken
+    assert trk._last.accepted  # an outline is still there: fits are taken …
+    assert trk.status == "lost" and trk.identity.swapped  # … but not of her head (identity.py)
     assert np.hypot(*(trk.pose[:2] - pose[:2])) < 0.05 * pose[2]  # the fit itself is unchanged
 
     trk = PersonTracker()

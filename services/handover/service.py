@@ -242,8 +242,10 @@ class Handover:
                 if cam.state == "tracking" or (cam.state == "reinitializing" and cam.begun):
                     if cam.state == "tracking":
                         cam.lost_at = now
+                    who = "" if t.identity is None else f", head identity {t.identity:.2f}"
                     self._set(cam, "lost", "loss", f"{cam.camera} tracker reports {t.status} "
-                              f"(likelihood {t.likelihood:.3g})", sim_time=now, data={"cause": "tracker"})
+                              f"(likelihood {t.likelihood:.3g}{who})", sim_time=now,
+                              data={"cause": "tracker", "identity": t.identity})
                 elif cam.state == "stopped":
                     self._set(cam, "initializing", "", "")
                 cam.begun = False

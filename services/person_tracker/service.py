@@ -40,6 +40,7 @@ from middleware.schemas import Frame, LockstepAck, RobotState, Track2D, TrackerC
 from middleware.service import Service, ServiceConfig, run_main
 
 from .face import FaceBoxMapping, FaceDetector
+from .identity import IdentityParams
 from .kalman import CameraView, PoseFilterSettings, quat_matrix
 from .omega import OmegaProportions
 from .sources import FrameSource, make_source
@@ -74,6 +75,7 @@ class Params(BaseModel):
     threads: int = Field(1, ge=1)                        # OpenCV threads (face detection)
     use_intrinsics: bool = True                          # the frames' fx, fy, cx, cy: a zoom is a known input
     ego_motion: bool = False                             # the robot's reported camera rotation, too (opt-in)
+    identity: bool = True                                # the head-identity test (identity.py): lost on a swap
     robot: str | None = None                             # whose RobotState; default: the robot carrying the camera
     state_max_age_s: float = Field(0.01, gt=0.0)         # a state this far from the frame's sim_time is not used
 
@@ -110,7 +112,8 @@ class TrackerApp:
         pres = studio.presenter
         settings = TrackerSettings(filter=PoseFilterSettings(motion_model=params.motion_model),
                                    backend=params.backend, lost_likelihood=params.lost_likelihood,
-                                   init_turns=tuple(params.init_turns))
+                                   init_turns=tuple(params.init_turns),
+                                   identity=IdentityParams() if params.identity else None)
         self.tracker = PersonTracker(settings, OmegaProportions.from_presenter(pres.build))
         self.faces = FaceDetector(mapping=FaceBoxMapping())
         if not params.autostart:
@@ -330,7 +333,8 @@ class TrackerApp:
                         h=float(est.pose[2]), theta=float(est.pose[3]),
                         covariance=[float(v) for v in est.covariance.ravel()],
                         likelihood=float(est.likelihood), status=est.status, width=frame.width,
-                        height=frame.height, iterations=est.iterations, vx=float(vel[0]), vy=float(vel[1]))
+                        height=frame.height, iterations=est.iterations, vx=float(vel[0]), vy=float(vel[1]),
+                        identity=est.identity)
         self._track_pub.put(track)
         self.svc.counters["tracks"] += 1
         self._proc_ms.append((time.perf_counter() - t0) * 1e3)

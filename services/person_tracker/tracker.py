@@ -40,12 +40,18 @@ its prediction (the last fit was refused: occluded or lost) only the zoom is app
 studio, usually following her, so her image position is the better guess than a world-still
 presenter (measured: partial_occlusion, where the world-still guess drifts out of the image).
 
+Head identity (an addition, :mod:`identity`): after every accepted fit the head inside the omega
+is compared with the template of the presenter's head at the same turn; a sudden mismatch on a
+template that had matched is another person where she was (a look-alike walking through her mark:
+the likelihood does not see it) — status ``lost`` until her head matches again. The identity
+outlives a re-initialization (``identity.memory_s``), so an init onto the look-alike is refused.
+
 Pure: images and times in, :class:`TrackEstimate` out; no clock, no I/O. Face re-detection
 (Sec. III-B) enters as a list of candidate poses from :mod:`face`.
 
 Status: ``initializing`` until a pose is given; ``tracking``; ``lost`` after ``lost_after_frames``
 refused fits in a row (fitting goes on, so a presenter reappearing near the held pose is taken
-up again), or when the estimate leaves the image (neck point more than ``lost_margin_h``·h
+up again), while the head identity reports a swap, or when the estimate leaves the image (neck point more than ``lost_margin_h``·h
 outside, fewer than ``min_valid_fraction`` of the contour's normals inside, or the scale outside
 [h_min_px, h_max_frac·H]) — then the pose is held until re-initialized; ``stopped`` after
 :meth:`PersonTracker.stop`. The loss test proper (P < 10 % P_ref) is the handover's (issue 7);
@@ -58,6 +64,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .ccd import Appearance, CCDModel, CCDParams, ccd_fit, ccd_likelihood
+from .identity import HeadIdentity, IdentityParams
 from .kalman import CameraView, PoseFilter, PoseFilterSettings, camera_homography
 from .omega import OmegaProportions, OmegaShape
 
@@ -92,6 +99,9 @@ class TrackerSettings:
     # with the best edge score: an init (from the overhead, from a face) does not know which way
     # the presenter faces, and fitted frontal onto a presenter seen in profile the omega shrinks
     init_turns: tuple[float, ...] = (0.0, 0.4, 0.8)
+    # the head's appearance (identity.py): a tracked head that no longer looks like the one the
+    # tracker was following at the same turn is another person — status lost; None: no such test
+    identity: IdentityParams | None = field(default_factory=IdentityParams)
 
     def __post_init__(self) -> None:
         if self.contour_points < 8 or self.contour_points % 2:
@@ -121,6 +131,7 @@ class TrackEstimate:
     iterations: int = 0              # CCD Gauss–Newton iterations this frame
     measurement: np.ndarray | None = None  # the CCD pose s* (eq. 9), None when none was taken
     accepted: bool = False           # whether s* passed the innovation gate
+    identity: float | None = None    # the head's NCC with the identity template (None: not compared)
 
 
 class PersonTracker:
@@ -143,6 +154,9 @@ class PersonTracker:
         self._last: TrackEstimate | None = None
         self._view: CameraView | None = None      # the camera of the last frame (known motion)
         self.transfer_failures = 0                # camera motions that could not be applied
+        # who the tracker follows; outlives a re-initialization (identity.memory_s)
+        self.identity = HeadIdentity(st.identity) if st.identity is not None else None
+        self._identity_score: float | None = None
 
     # ------------------------------------------------------------------ control
     def start(self) -> None:
@@ -315,20 +329,26 @@ class PersonTracker:
         self._refused = 0 if accepted else self._refused + 1
         status = "tracking" if self._refused < st.lost_after_frames else "lost"
         lik = 0.0
+        self._identity_score = None
         if not self._pose_ok(pose, image.shape) or res.valid_fraction < st.min_valid_fraction:
             status = "lost"
             self._holding = True
         else:
+            if self.identity is not None and accepted and status == "tracking":
+                self._identity_score = self.identity.update(image, pose, self.turn, t)
+            # another head where hers was (kept through inits, identity.py): lost, and nothing
+            # of what stands there is learnt — after an init the appearance waits for her head
+            swapped = self.identity is not None and self.identity.swapped
             fresh = self.reference is None
-            if fresh:  # first frame after (re)initialization: the appearance comes from this fit
+            if fresh and not swapped:  # first frame after (re)initialization: learn from this fit
                 self._learn_appearance(image, pose, 0.0)
             edge, match = self._likelihoods(image, pose)
             lik = edge * match
-            if fresh:
+            if fresh and not swapped:
                 self._reference_likelihood = edge
-            else:
+            elif not fresh and not swapped:
                 self._learn_appearance(image, pose, edge, match)
-            if st.lost_likelihood > 0 and lik < st.lost_likelihood:
+            if (st.lost_likelihood > 0 and lik < st.lost_likelihood) or swapped:
                 status = "lost"
         self.status = status
         return self._emit(status, t, pose, cov, lik, res.iterations, z, accepted)
@@ -338,6 +358,7 @@ class PersonTracker:
                             covariance=np.asarray(cov, float).copy(), likelihood=float(lik),
                             velocity=self.filter.velocity if self.filter.initialized else np.zeros(4),
                             iterations=int(iterations), measurement=None if z is None else z.copy(),
-                            accepted=accepted)
+                            accepted=accepted, identity=self._identity_score)
+        self._identity_score = None
         self._last = est
         return est
