@@ -24,8 +24,15 @@ init onto the look-alike who still stands in front of her is rejected again inst
 After a longer absence (the presenter walked off and back, seen from another side) the template
 is learnt afresh.
 
-Measured on the handover bench's dumped frames (bench/handover.py --dump-frames, 2026-12-14):
-see :class:`IdentityParams`.
+A swap is a *sudden* fall (:class:`HeadIdentity`): her own head scores as low as another's
+while she turns (u = sin²φ is the same for her face and the back of her head, so the turn test
+does not catch every turn). Measured on the handover bench's dumped frames replayed through the
+tracker (bench/handover.py --dump-frames, bench/replay.py; 2026-12-14): on distractor_crossing
+cam2 the score falls from 0.98 to 0.40 in two frames as the look-alike covers her; her own head,
+on the frames she was tracked ≥ 0.8 visible in the eight runs, stays ≥ 0.75 except while she
+turns (down to 0.09, leave_and_return cam1), where a plain threshold of 0.5 fell on 58 frames
+and the sudden-fall rule on none. The bench then: distractor_crossing cam2's loss declared
+2 frames after the visible fraction fell below 0.3 (5 without), 0 false losses in every row.
 
 Pure: images in, scores out.
 """
