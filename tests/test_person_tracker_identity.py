@@ -23,7 +23,7 @@ def face_frame(pose=POSE, *, mirrored=0.0, seed=0):
 
     def paint(uu):
         col = np.where(((uu > 0.06) | (v < -0.82))[..., None], HAIR, SKIN)
-        eyes = ((uu + 0.1) ** 2 + (v + 0.62) ** 2 < 0.03 ** 2) | ((uu - 0.02) ** 2 + (v + 0.62) ** 2 < 0.03 ** 2)
+        eyes = (np.hypot(uu + 0.1, v + 0.62) < 0.03) | (np.hypot(uu - 0.02, v + 0.62) < 0.03)
         return np.where(eyes[..., None], EYE, col)
 
     head = (1.0 - mirrored) * paint(u) + mirrored * paint(-u)

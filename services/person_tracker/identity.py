@@ -34,6 +34,11 @@ turns (down to 0.09, leave_and_return cam1), where a plain threshold of 0.5 fell
 and the sudden-fall rule on none. The bench then: distractor_crossing cam2's loss declared
 2 frames after the visible fraction fell below 0.3 (5 without), 0 false losses in every row.
 
+Limits: this is a template of her head, not a re-identification model. A look-alike with her face
+seen at her turn passes it; her head snapped aside within three frames while her shoulders stay
+(a quick glance: the fitted turn follows the shoulders) looks like a swap — the camera then holds
+until her head matches again, ``memory_s`` at most. The simulated presenter does not glance.
+
 Pure: images in, scores out.
 """
 from __future__ import annotations
@@ -75,7 +80,8 @@ class IdentityParams:
         if self.turn_tol <= 0 or self.memory_s < 0:
             raise ValueError("identity turn_tol must be > 0 and memory_s ≥ 0")
         if self.abrupt_frames < 1 or self.mature_frames < 0 or not self.min_score < self.stable_score < 1:
-            raise ValueError("identity abrupt_frames must be ≥ 1, mature_frames ≥ 0, min_score < stable_score < 1")
+            raise ValueError("identity abrupt_frames must be ≥ 1, mature_frames ≥ 0 and "
+                             "min_score < stable_score < 1")
 
 
 class HeadIdentity:
@@ -117,11 +123,6 @@ class HeadIdentity:
 
     def remembered(self, t: float) -> bool:
         return self.template is not None and t - self.last_match <= self.params.memory_s
-
-    def forget(self) -> None:
-        self.template = None
-        self.last_match = -np.inf
-        self.swapped = False
 
     def _learn(self, patch: np.ndarray, turn: float, t: float) -> None:
         self.template, self.turn, self.last_match = patch, float(turn), float(t)

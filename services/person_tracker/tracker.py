@@ -51,11 +51,12 @@ Pure: images and times in, :class:`TrackEstimate` out; no clock, no I/O. Face re
 
 Status: ``initializing`` until a pose is given; ``tracking``; ``lost`` after ``lost_after_frames``
 refused fits in a row (fitting goes on, so a presenter reappearing near the held pose is taken
-up again), while the head identity reports a swap, or when the estimate leaves the image (neck point more than ``lost_margin_h``·h
-outside, fewer than ``min_valid_fraction`` of the contour's normals inside, or the scale outside
-[h_min_px, h_max_frac·H]) — then the pose is held until re-initialized; ``stopped`` after
-:meth:`PersonTracker.stop`. The loss test proper (P < 10 % P_ref) is the handover's (issue 7);
-``lost_likelihood`` > 0 lets a stand-alone tracker apply a fixed threshold as well.
+up again), while the head identity reports a swap, or when the estimate leaves the image (neck
+point more than ``lost_margin_h``·h outside, fewer than ``min_valid_fraction`` of the contour's
+normals inside, or the scale outside [h_min_px, h_max_frac·H]) — then the pose is held until
+re-initialized; ``stopped`` after :meth:`PersonTracker.stop`. The loss test proper (P < 10 %
+P_ref) is the handover's (issue 7); ``lost_likelihood`` > 0 lets a stand-alone tracker apply a
+fixed threshold as well.
 """
 from __future__ import annotations
 
@@ -329,7 +330,6 @@ class PersonTracker:
         self._refused = 0 if accepted else self._refused + 1
         status = "tracking" if self._refused < st.lost_after_frames else "lost"
         lik = 0.0
-        self._identity_score = None
         if not self._pose_ok(pose, image.shape) or res.valid_fraction < st.min_valid_fraction:
             status = "lost"
             self._holding = True
