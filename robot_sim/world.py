@@ -164,6 +164,17 @@ class PropSpec:
 
 
 PROP_KINDS = ("box", "column", "plant", "desk", "chair", "stool", "sofa", "screen", "poster", "lamp", "shelf", "flat")
+# a prop's size when its spec gives none (x, y, z; column: radius, -, height; plant: its scale in z)
+PROP_DEFAULT_SIZE = {"box": (0.6, 0.6, 0.6), "flat": (1.2, 0.08, 2.2), "column": (0.25, 0.25, 3.0),
+                     "plant": (1.0, 1.0, 1.0), "desk": (1.8, 0.7, 0.78), "shelf": (1.2, 0.35, 1.8),
+                     "screen": (1.6, 0.08, 0.9), "poster": (0.8, 0.02, 1.2)}
+PLANT_POT = (0.2, 0.4)  # radius, height (times the plant's scale)
+PLANT_LEAVES = ((0.7, 0.35), (1.05, 0.3), (1.35, 0.2))  # (height, radius) of each foliage sphere
+SCREEN_STAND_Z = 1.6  # centre height of a free-standing screen (spec z = 0)
+
+
+def prop_size(spec: PropSpec) -> tuple[float, float, float]:
+    return spec.size or PROP_DEFAULT_SIZE[spec.kind]
 
 
 def prop_set_pieces(spec: PropSpec) -> list[dict]:
@@ -176,22 +187,23 @@ def prop_set_pieces(spec: PropSpec) -> list[dict]:
     k = spec.kind
     name = f"{k}@({x:.2f}, {y:.2f})"
     if k in ("box", "flat"):
-        sx, sy, sz = spec.size or ((0.6, 0.6, 0.6) if k == "box" else (1.2, 0.08, 2.2))
+        sx, sy, sz = prop_size(spec)
         return [{"name": name, "shape": "box", "centre": [x, y, spec.z], "size": [sx, sy, sz], "yaw_deg": spec.yaw_deg}]
     if k == "column":
-        r, _, hgt = spec.size or (0.25, 0.25, 3.0)
+        r, _, hgt = prop_size(spec)
         return [{"name": name, "shape": "cylinder", "centre": [x, y, spec.z], "radius": r, "height": hgt}]
     if k == "plant":
-        s = (spec.size or (1.0, 1.0, 1.0))[2]
-        out = [{"name": name, "shape": "cylinder", "centre": [x, y, spec.z], "radius": 0.2 * s, "height": 0.4 * s}]
-        for i, (dz, r) in enumerate(((0.7, 0.35), (1.05, 0.3), (1.35, 0.2))):
+        s = prop_size(spec)[2]
+        pot_r, pot_h = PLANT_POT
+        out = [{"name": name, "shape": "cylinder", "centre": [x, y, spec.z], "radius": pot_r * s, "height": pot_h * s}]
+        for i, (dz, r) in enumerate(PLANT_LEAVES):
             out.append({"name": name, "shape": "sphere", "centre": [x + 0.03 * i, y - 0.02 * i, spec.z + dz * s],
                         "radius": r * s})
         return out
-    if k == "screen" and spec.z <= 0:
-        sx, _, sz = spec.size or (1.6, 0.08, 0.9)
-        return [{"name": name, "shape": "box", "centre": [x, y, 1.6 - sz / 2 - 0.04], "size": [sx + 0.08, 0.08, sz + 0.08],
-                 "yaw_deg": spec.yaw_deg}]
+    if k == "screen" and spec.z <= 0:  # the bezel (the picture sits in it)
+        sx, _, sz = prop_size(spec)
+        return [{"name": name, "shape": "box", "centre": [x, y, SCREEN_STAND_Z - sz / 2 - 0.04],
+                 "size": [sx + 0.08, 0.08, sz + 0.08], "yaw_deg": spec.yaw_deg}]
     return []
 
 
@@ -210,19 +222,21 @@ def build_prop(scene: Scene, spec: PropSpec) -> list[int]:
     out: list[int] = []
     name = f"prop:{k}"
     if k == "box" or k == "flat":
-        sx, sy, sz = spec.size or ((0.6, 0.6, 0.6) if k == "box" else (1.2, 0.08, 2.2))
+        sx, sy, sz = prop_size(spec)
         out.append(scene.box(at(0, 0, sz / 2), (sx / 2, sy / 2, sz / 2), rgb or (0.7, 0.4, 0.2), yaw, name))
     elif k == "column":
-        r, _, hgt = spec.size or (0.25, 0.25, 3.0)
+        r, _, hgt = prop_size(spec)
         out.append(scene.body(scene.shape("cylinder", (r, hgt), (rgb or (0.8, 0.8, 0.78)) + (1,)), at(0, 0, hgt / 2), yaw, name))
     elif k == "plant":
-        s = (spec.size or (1.0, 1.0, 1.0))[2]
-        out.append(scene.body(scene.shape("cylinder", (0.2 * s, 0.4 * s), (0.55, 0.3, 0.15, 1)), at(0, 0, 0.2 * s), 0, name))
-        for i, (dz, r) in enumerate(((0.7, 0.35), (1.05, 0.3), (1.35, 0.2))):
+        s = prop_size(spec)[2]
+        pot_r, pot_h = PLANT_POT
+        out.append(scene.body(scene.shape("cylinder", (pot_r * s, pot_h * s), (0.55, 0.3, 0.15, 1)),
+                              at(0, 0, pot_h * s / 2), 0, name))
+        for i, (dz, r) in enumerate(PLANT_LEAVES):
             out.append(scene.body(scene.shape("sphere", (r * s,), (rgb or (0.15, 0.5, 0.15)) + (1,)),
                                   at(0.03 * i, -0.02 * i, dz * s), 0, name))
     elif k == "desk":
-        sx, sy, sz = spec.size or (1.8, 0.7, 0.78)
+        sx, sy, sz = prop_size(spec)
         out.append(scene.box(at(0, 0, sz - 0.03), (sx / 2, sy / 2, 0.03), rgb or (0.85, 0.85, 0.9), yaw, name))
         out.append(scene.box(at(0, -sy / 2 + 0.04, (sz - 0.06) / 2), (sx / 2, 0.03, (sz - 0.06) / 2),
                              (0.1, 0.2, 0.5), yaw, name))
@@ -240,7 +254,7 @@ def build_prop(scene: Scene, spec: PropSpec) -> list[int]:
         out.append(scene.body(scene.shape("cylinder", (0.02, 1.6), (0.15, 0.15, 0.15, 1)), at(0, 0, 0.8), 0, name))
         out.append(scene.body(scene.shape("cylinder", (0.18, 0.25), (rgb or (1.0, 0.95, 0.8)) + (1,)), at(0, 0, 1.65), 0, name))
     elif k == "shelf":
-        sx, sy, sz = spec.size or (1.2, 0.35, 1.8)
+        sx, sy, sz = prop_size(spec)
         out.append(scene.box(at(0, 0, sz / 2), (sx / 2, sy / 2, 0.02), (0.45, 0.3, 0.2), yaw, name))
         rng = np.random.default_rng(spec.seed)
         for lvl in range(4):
@@ -251,17 +265,13 @@ def build_prop(scene: Scene, spec: PropSpec) -> list[int]:
                 hh = float(rng.uniform(0.08, 0.16))
                 out.append(scene.box(at(-sx / 2 + 0.2 + j * sx / 3.2, 0, zz + hh + 0.015), (0.1, 0.1, hh), col, yaw, name))
     elif k in ("screen", "poster"):
-        if k == "screen":
-            sx, _, sz = spec.size or (1.6, 0.08, 0.9)
-            img = screen_image(spec.seed)
-        else:
-            sx, _, sz = spec.size or (0.8, 0.02, 1.2)
-            img = poster_image(spec.seed)
+        sx, _, sz = prop_size(spec)
+        img = screen_image(spec.seed) if k == "screen" else poster_image(spec.seed)
         from .geometry import quad
         tex = image_file(f"{k}{spec.seed}", img)
         # one mesh file per textured body: pybullet's EGL path keeps the first texture per mesh file
         mesh = mesh_file(f"quad_{k}{spec.seed}_{x:.2f}_{y:.2f}_{sx:.2f}x{sz:.2f}", quad(sx, sz))
-        zc = spec.z if spec.z > 0 else 1.6
+        zc = spec.z if spec.z > 0 else SCREEN_STAND_Z
         if k == "screen":  # bezel behind the picture
             v = R[:3, :3] @ np.array([0, 0.045, 0])
             out.append(scene.box((x + v[0], y + v[1], zc), (sx / 2 + 0.04, 0.04, sz / 2 + 0.04), (0.05, 0.05, 0.05), yaw, name))

@@ -73,6 +73,7 @@ CAMERA_LOSS_DEFAULTS = {"p_ref_floor": 0.3, "recover_pct": None}
 # monitor causes a re-anchor may answer (the track is unsure, the presenter in full view); not the
 # likelihood test (a person walking in front), nor an unconfirmed init (that would loop)
 REANCHOR_CAUSES = ("coasting", "off_projection")
+MIN_INIT_H_PX = 4.0  # a projection smaller than this is no pose to initialize a tracker at
 
 
 class HandoverParams(BaseModel):
@@ -333,8 +334,7 @@ class Handover:
         rs = _nearest(self.robot_states.get(cam.robot, ()), t, self.p.match_s)
         if ov is None or rs is None:
             return None
-        pose = project_presenter(pose7_matrix(rs.camera_pose), rs.zoom_hfov_deg, cam.width, cam.height,
-                                 (ov.x, ov.y, ov.z), self.height_m)
+        pose = self._project(cam, rs, ov)
         return pose if pose.depth_m > 0.05 else None
 
     def _sight(self, state: schemas.RobotState, ov: schemas.Track3D) -> LineOfSight:
@@ -350,10 +350,17 @@ class Handover:
         """A joint faster than an init allows (the projection would be stale within a frame)."""
         return max((abs(v) for v in state.qd), default=0.0) > self.p.max_init_joint_speed
 
-    def _init_pose(self, cam: CameraHandover, state: schemas.RobotState, ov: schemas.Track3D) -> OmegaPose:
-        """The overhead estimate projected into the camera of ``state``, ``margin_px`` inside the image."""
+    def _project(self, cam: CameraHandover, state: schemas.RobotState, ov: schemas.Track3D,
+                 margin_px: float = 0.0) -> OmegaPose:
+        """The overhead estimate projected into the camera of ``state`` (in view: ``margin_px`` inside)."""
         return project_presenter(pose7_matrix(state.camera_pose), state.zoom_hfov_deg, cam.width, cam.height,
-                                 (ov.x, ov.y, ov.z), self.height_m, margin_px=self.p.margin_px)
+                                 (ov.x, ov.y, ov.z), self.height_m, margin_px=margin_px)
+
+    def _init_pose(self, cam: CameraHandover, state: schemas.RobotState, ov: schemas.Track3D) -> OmegaPose | None:
+        """Where to initialize the camera's tracker: the projection, if in view (``margin_px``
+        inside the image) and large enough; else None."""
+        pose = self._project(cam, state, ov, self.p.margin_px)
+        return pose if pose.in_view and pose.h > MIN_INIT_H_PX else None
 
     def _send_init(self, cam: CameraHandover, pose: OmegaPose, reason: str) -> None:
         self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
@@ -374,7 +381,7 @@ class Handover:
         if sight.visible < self.p.reanchor_min_visible:
             return False
         pose = self._init_pose(cam, state, ov)
-        if not (pose.in_view and pose.h > 4):
+        if pose is None:
             return False
         self._send_init(cam, pose, f"re-anchor on the overhead tracker ({md.cause})")
         cam.begun, cam.reanchored = False, True  # the monitor confirms the new lock over its first frames
@@ -423,7 +430,7 @@ class Handover:
             self.svc.counters["init_deferred_moving"] += 1
             return
         pose = self._init_pose(cam, state, ov)
-        if pose.in_view and pose.h > 4 and self.p.set_pieces:
+        if pose is not None and self.p.set_pieces:
             sight = self._sight(state, ov)
             if sight.visible < self.p.init_min_visible:  # an init now would learn the set piece
                 self.svc.counters["init_deferred_occluded"] += 1
@@ -432,7 +439,7 @@ class Handover:
                           f"init deferred", latency, sim_time=now, data={"visible": round(sight.visible, 2)})
                 return
         cam.last_attempt = now
-        if pose.in_view and pose.h > 4:
+        if pose is not None:
             self._send_init(cam, pose, "handover from the overhead tracker")
             if cam.held:  # init first, then start: a frame in between still finds it stopped
                 self.svc.put(keys.tracker_command(cam.camera), schemas.TrackerCommand(

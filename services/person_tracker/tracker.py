@@ -157,7 +157,6 @@ class PersonTracker:
         self.transfer_failures = 0                # camera motions that could not be applied
         # who the tracker follows; outlives a re-initialization (identity.memory_s)
         self.identity = HeadIdentity(st.identity) if st.identity is not None else None
-        self._identity_score: float | None = None
 
     # ------------------------------------------------------------------ control
     def start(self) -> None:
@@ -329,13 +328,13 @@ class PersonTracker:
         pose, cov = self.filter.pose, self.filter.covariance
         self._refused = 0 if accepted else self._refused + 1
         status = "tracking" if self._refused < st.lost_after_frames else "lost"
-        lik = 0.0
+        lik, identity = 0.0, None
         if not self._pose_ok(pose, image.shape) or res.valid_fraction < st.min_valid_fraction:
             status = "lost"
             self._holding = True
         else:
             if self.identity is not None and accepted and status == "tracking":
-                self._identity_score = self.identity.update(image, pose, self.turn, t)
+                identity = self.identity.update(image, pose, self.turn, t)
             # another head where hers was (kept through inits, identity.py): lost, and nothing
             # of what stands there is learnt — after an init the appearance waits for her head
             swapped = self.identity is not None and self.identity.swapped
@@ -351,14 +350,13 @@ class PersonTracker:
             if (st.lost_likelihood > 0 and lik < st.lost_likelihood) or swapped:
                 status = "lost"
         self.status = status
-        return self._emit(status, t, pose, cov, lik, res.iterations, z, accepted)
+        return self._emit(status, t, pose, cov, lik, res.iterations, z, accepted, identity)
 
-    def _emit(self, status, t, pose, cov, lik, iterations, z, accepted) -> TrackEstimate:
+    def _emit(self, status, t, pose, cov, lik, iterations, z, accepted, identity=None) -> TrackEstimate:
         est = TrackEstimate(status=status, time=float(t), pose=np.asarray(pose, float).copy(),
                             covariance=np.asarray(cov, float).copy(), likelihood=float(lik),
                             velocity=self.filter.velocity if self.filter.initialized else np.zeros(4),
                             iterations=int(iterations), measurement=None if z is None else z.copy(),
-                            accepted=accepted, identity=self._identity_score)
-        self._identity_score = None
+                            accepted=accepted, identity=identity)
         self._last = est
         return est
