@@ -303,8 +303,10 @@ class ControllerState(_Msg, frozen=True):
     sim_time: float
     mode: Literal["auto", "manual"]
     estop: bool
-    watchdog: Literal["ok", "holding"]
-    phase: str  # idle | framing | pan_tilt | restore_angle | look_at | jog | estop
+    # ok: a fresh tracking 2D track; overhead: the track is lost and the framing follows the overhead
+    # estimate (ControllerParams.follow_overhead_s); holding: neither, automatic framing stopped
+    watchdog: Literal["ok", "overhead", "holding"]
+    phase: str  # idle | framing | pan_tilt | restore_angle | overhead | look_at | recovery | recall | jog | estop | holding
     scene_id: str
     settle: Literal["switching", "settled", "failed", "idle"]
     framing_error: float = 0.0

@@ -85,6 +85,8 @@ def test_console_view_is_a_read_without_a_token(env):
 @pytest.mark.parametrize("estop,watchdog,mode,settle,word", [
     (True, "holding", "manual", "settled", "e-stop"),
     (False, "holding", "auto", "settled", "hold"),
+    (False, "overhead", "auto", "switching", "overhead"),
+    (False, "overhead", "manual", "settled", "manual"),
     (False, "ok", "manual", "settled", "manual"),
     (False, "ok", "auto", "switching", "switching"),
     (False, "ok", "auto", "settled", "settled"),

@@ -25,13 +25,15 @@ STILL_QD = 1e-3  # rad/s: every joint slower than this is a robot standing still
 
 
 def controller_status(cs) -> str:
-    """One word for the operator: e-stop > hold (watchdog) > manual > the settle state."""
+    """One word for the operator: e-stop > hold / overhead (watchdog) > manual > the settle state."""
     if cs is None:
         return "unknown"
     if cs.estop:
         return "e-stop"
     if cs.watchdog == "holding":
         return "hold"
+    if cs.watchdog == "overhead" and cs.mode == "auto":
+        return "overhead"  # the 2D track is lost: the camera follows the overhead estimate
     if cs.mode == "manual":
         return "manual"
     return cs.settle

@@ -660,14 +660,36 @@ class ZoomFocusLaw:
         if scene.focus_mode == "fixed":
             target = float(scene.focus_m)
         elif D is not None and D > 1e-3:
-            since = 0.0 if presenter_stamp is None else min(max(now - presenter_stamp, 0.0), self.max_extrapolation_s)
-            target = D * math.exp(-self.range.rate * since)  # −log D advances at the range rate
+            target = self._range_target(D, now, presenter_stamp)
         else:
             fy = (track.width / 2.0) / tan_frame  # fx = fy, square pixels
             target = fy * self.head_shoulder_m / track.h * math.exp(-s * lag)
         target = float(np.clip(target, *self.focus_range))
         focus = self._focus_step(min(max(focus_now, self.focus_range[0]), self.focus_range[1]), target, dt)
         return ZoomFocusOutput(hfov, zoom_rate, focus, ratio - 1.0, limit, target)
+
+    def focus_only(self, scene: SceneFraming, dt: float, camera_world: np.ndarray, presenter_world: np.ndarray,
+                   focus_now_m: float, *, now: float, presenter_stamp: float) -> float:
+        """Focus for the next ``dt`` seconds with the zoom left where it is: no track to zoom on (the
+        controller follows the overhead estimate while the camera's track is lost). The distance is
+        |presenter − camera| from the overhead position, carried along its range rate as in
+        :meth:`update`."""
+        if scene.focus_mode == "fixed":
+            target = float(scene.focus_m)
+        else:
+            D = float(np.linalg.norm(np.asarray(presenter_world, float) - np.asarray(camera_world, float)))
+            if D <= 1e-3:
+                return focus_now_m
+            self.range.update(-math.log(D), presenter_stamp)
+            target = self._range_target(D, now, presenter_stamp)
+        target = float(np.clip(target, *self.focus_range))
+        return self._focus_step(min(max(focus_now_m, self.focus_range[0]), self.focus_range[1]), target, dt)
+
+    def _range_target(self, D: float, now: float, presenter_stamp: float | None) -> float:
+        """The distance ``D`` measured at ``presenter_stamp`` carried to ``now`` (−log D advances at
+        the range rate; at most ``max_extrapolation_s``)."""
+        since = 0.0 if presenter_stamp is None else min(max(now - presenter_stamp, 0.0), self.max_extrapolation_s)
+        return D * math.exp(-self.range.rate * since)
 
     def _focus_step(self, focus_now: float, target: float, dt: float) -> float:
         """One servo step from ``focus_now`` towards ``target`` at the lens's dioptre rate."""

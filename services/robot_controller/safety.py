@@ -81,17 +81,24 @@ class Watchdog:
         self.timeout_s = timeout_s
         self._stamp: float | None = None
         self._tracking = False
+        self._last_tracking: float | None = None  # frame time of the newest track that was tracking
 
     def feed(self, stamp: float, tracking: bool) -> None:
         """A track arrived: ``stamp`` is its frame time, ``tracking`` its status == "tracking"."""
         if self._stamp is None or stamp >= self._stamp:
             self._stamp, self._tracking = stamp, tracking
+            if tracking:
+                self._last_tracking = stamp
 
     def ok(self, now: float) -> bool:
         return self._tracking and self._stamp is not None and now - self._stamp <= self.timeout_s
 
     def age(self, now: float) -> float:
         return math.inf if self._stamp is None else now - self._stamp
+
+    def since_tracking(self, now: float) -> float:
+        """Time since the frame of the newest track that was tracking (inf: none yet)."""
+        return math.inf if self._last_tracking is None else now - self._last_tracking
 
 
 class EStopLatch:
@@ -154,8 +161,10 @@ class Decision:
     """What the controller may do this cycle."""
 
     motion: Motion  # brake: e-stop brake; stop: decelerate and hold; auto: framing law; jog: operator
-    phase: str  # for ControllerState.phase: estop | holding | framing | jog | idle
-    watchdog: Literal["ok", "holding"]
+    phase: str  # for ControllerState.phase: estop | holding | framing | overhead | jog | idle
+    # ok: a fresh tracking track; overhead: none, the framing follows the overhead estimate; holding:
+    # neither, automatic framing stops
+    watchdog: Literal["ok", "overhead", "holding"]
     jog: dict[str, float] = field(default_factory=dict)
     events: tuple[tuple[str, str], ...] = ()  # (kind, reason) transitions to publish as Events
 
@@ -169,7 +178,7 @@ class Supervisor:
         self.watchdog = Watchdog(watchdog_timeout_s)
         self.jog = ManualJog(jog_timeout_s)
         self._pending: list[tuple[str, str]] = []
-        self._last_motion: Motion | None = None
+        self._last_wd: str | None = None  # the watchdog state of the last cycle in auto mode
 
     def on_track(self, stamp: float, tracking: bool) -> None:
         self.watchdog.feed(stamp, tracking)
@@ -205,24 +214,31 @@ class Supervisor:
             if mode == "auto":
                 self.jog.stop()
 
-    def decide(self, now: float) -> Decision:
+    def decide(self, now: float, follow_overhead: bool = False) -> Decision:
+        """What this cycle may do. ``follow_overhead``: the caller has a fresh overhead estimate of the
+        presenter to frame instead of a lost 2D track (the controller's ``follow_overhead_s`` rule); without a
+        fresh tracking track automatic framing then follows it instead of holding."""
         wd_ok = self.watchdog.ok(now)
-        wd: Literal["ok", "holding"] = "ok" if wd_ok else "holding"
+        wd: Literal["ok", "overhead", "holding"] = "ok" if wd_ok else "overhead" if follow_overhead else "holding"
         if self.estop.active:
             d = Decision("brake", "estop", wd)
         elif self.mode == "manual":
             d = Decision("jog", "jog", wd, self.jog.current(now)) if self.jog.valid(now) else Decision("stop", "idle", wd)
         elif wd_ok:
             d = Decision("auto", "framing", wd)
+        elif follow_overhead:
+            d = Decision("auto", "overhead", wd)
         else:
             d = Decision("stop", "holding", wd)
-        if self.mode == "auto" and not self.estop.active and d.motion != self._last_motion:
-            if d.motion == "stop" and self._last_motion in (None, "auto"):
+        if self.mode == "auto" and not self.estop.active and wd != self._last_wd:
+            if wd == "holding" and self._last_wd in (None, "ok", "overhead"):
                 age = self.watchdog.age(now)
                 self._pending.append(("watchdog", "no fresh tracking track" + ("" if math.isinf(age) else f" for {age * 1000:.0f} ms")))
-            elif d.motion == "auto" and self._last_motion == "stop":
+            elif wd == "overhead":
+                self._pending.append(("watchdog", "no fresh tracking track: framing follows the overhead estimate"))
+            elif wd == "ok" and self._last_wd in ("holding", "overhead"):
                 self._pending.append(("watchdog", "tracking resumed"))
-        self._last_motion = d.motion
+        self._last_wd = wd
         events, self._pending = tuple(self._pending), []
         return Decision(d.motion, d.phase, d.watchdog, d.jog, events)
 

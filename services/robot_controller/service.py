@@ -59,6 +59,20 @@ one-slot mailbox (keep-latest) and a worker thread aligns the newest one that sh
 its target, so the alignment never holds up the bus's callbacks. The recall's convergence settles
 the take; a missing shot, a lost template or a target in the keep-out fails it.
 
+Following the overhead estimate (``follow_overhead_s``). When the camera's tracker reports its
+track lost — the presenter behind a set piece, a loss declared, a re-initialisation under way —
+the paper's controller stops and waits for the overhead tracker to re-initialise the camera
+tracker. Here automatic framing follows the overhead estimate instead, projected into the camera
+with the configured presenter height (the handover's projection), for at most
+``follow_overhead_s`` after the last tracking frame: the viewer keeps a camera that moves with
+her, and she is in the scene's ROI when she comes out from behind the flat, before the handover's
+init has even run. Pan and tilt follow it; the zoom holds (there is no measured h to zoom on, and a
+zoom under the handover's init would make its scale stale); the focus follows her overhead range.
+The watchdog and the phase then read ``overhead``; a take never settles on it (the settle
+acknowledgement stays the camera's own track's). It starts only once the camera has tracked her,
+so start-up is the handover's look-at and init as before, and a silent tracker (no track at all)
+is a fault the watchdog holds for, as before.
+
 Departure from the paper: the paper requests tracker data every 100 ms; here every track is used
 as it arrives (25 Hz), which is what brings the reaction delay under the issue's 80 ms.
 """
@@ -81,6 +95,7 @@ from middleware import keys, schemas
 from middleware.config import Robot, StudioConfig, resolve_path, validate
 from middleware.service import Service, ServiceConfig, run_main
 from robot_models import kinematics as K
+from services.handover.projection import project_presenter
 
 from . import framing, freed, latency, recovery, safety, trajectory
 from .drivers import DriverError, make_driver
@@ -130,6 +145,10 @@ class ControllerParams(BaseModel):
     settle_timeout_s: float = Field(6.0, gt=0, le=60)
     settle_hold_s: float = Field(0.2, ge=0, le=5)  # inside the ROI and h within ±10 % this long = settled
     presenter_max_age_s: float = Field(1.0, gt=0)
+    # after the camera's 2D track is lost (occluded, a loss declared, the tracker silent), automatic
+    # framing follows the overhead estimate projected into the camera for at most this long, so she
+    # is in the scene's ROI when she reappears; 0 holds at once (the paper's behaviour)
+    follow_overhead_s: float = Field(8.0, ge=0, le=60)
     lockstep: bool | None = None  # default: studio.sim.lockstep
     track_wait_s: float = Field(1.0, gt=0, le=10)
     # lockstep: when a track reaches the cycles (latency.py): "measured" per message, "zero" (at once,
@@ -189,6 +208,8 @@ class RobotController:
         self.track: framing.TrackSample | None = None
         self.presenter: np.ndarray | None = None
         self.presenter_stamp = -math.inf
+        self.presenter_height_m = studio.presenter.height_m  # the configured height, as the handover's
+        self._overhead_sample: tuple[float, framing.TrackSample, tuple[np.ndarray, float]] | None = None
         self.scene: framing.SceneFraming | None = None
         self.scene_msg: schemas.CameraScene | None = None
         self.scene_id = ""
@@ -486,7 +507,8 @@ class RobotController:
     def cycle(self, now: float) -> trajectory.JointSetpoint:
         self._release_due(now)
         self.last_cycle_t = now
-        d = self.sup.decide(now)
+        follow = self._overhead_track(now)
+        d = self.sup.decide(now, follow_overhead=follow is not None)
         self.pending_events.extend(d.events)
         self.watchdog = d.watchdog
         presenter = self._presenter_fresh(now)
@@ -528,9 +550,9 @@ class RobotController:
         elif d.motion == "stop" or (d.motion == "auto" and self.scene is None):
             self.phase = "holding" if d.motion == "stop" else "idle"
         elif d.motion == "auto":
-            cam0 = self._camera_at(self.track.stamp) if self.track else None
-            out = self.law.update(self.track, T_cam, now, self.hfov, presenter, cam0)
-            axes, self.phase = out.axes, out.phase
+            track, cam0 = follow if follow is not None else (self.track, self._camera_at(self.track.stamp) if self.track else None)
+            out = self.law.update(track, T_cam, now, self.hfov, presenter, cam0)
+            axes, self.phase = out.axes, ("overhead" if follow is not None else out.phase)
         else:
             p = self.law.p
             j = d.jog
@@ -552,12 +574,39 @@ class RobotController:
                 if g.reason and g.scale < 1.0:
                     self.pending_events.append(("keepout", f"{g.reason}: motion scaled to {g.scale:.2f}"))
                 sp = self.traj.step_velocity(g.dq)
-        self._lens(now, T_cam, presenter, out, jog_lens, d.motion)
+        self._lens(now, T_cam, presenter, out, jog_lens, d.motion, follow)
         self._settle(now, out)
         self.last_out = out
         return sp
 
-    def _lens(self, now, T_cam, presenter, out, jog_lens, motion) -> None:
+    def _overhead_track(self, now: float) -> tuple[framing.TrackSample, tuple[np.ndarray, float]] | None:
+        """The overhead estimate as the track to frame while the 2D track is lost (``follow_overhead_s``), with
+        the camera of its time: the configured presenter projected from the camera at the
+        estimate's time, like the handover's init; None when following it does not apply: a fresh
+        tracking track; no fresh track at all (a silent tracker is a fault: hold); no fresh estimate;
+        lost longer than ``follow_overhead_s`` or never tracked; the presenter behind the lens or far
+        outside the image (the handover's look_at then)."""
+        if self.params.follow_overhead_s <= 0 or self.sup.watchdog.ok(now) or self.track is None:
+            return None
+        if self.sup.watchdog.age(now) > self.params.watchdog_timeout_s:
+            return None  # the tracker is silent (dead, or its link): the watchdog holds, as for any fault
+        if self.sup.watchdog.since_tracking(now) > self.params.follow_overhead_s or self._presenter_fresh(now) is None:
+            return None
+        if self._overhead_sample is None or self._overhead_sample[0] != self.presenter_stamp:
+            cam = self._camera_at(self.presenter_stamp)
+            if cam is None:
+                return None
+            T, hfov = cam
+            W, H = self.robot_cfg.camera.width, self.robot_cfg.camera.height
+            pose = project_presenter(T, hfov, W, H, tuple(self.presenter), self.presenter_height_m)
+            usable = pose.depth_m > 0.05 and -0.5 * W <= pose.x <= 1.5 * W and -0.5 * H <= pose.y <= 1.5 * H
+            sample = framing.TrackSample(x=pose.x, y=pose.y, h=pose.h, vx=0.0, vy=0.0, stamp=self.presenter_stamp,
+                                         width=W, height=H) if usable else None
+            self._overhead_sample = (self.presenter_stamp, sample, cam)
+        _, sample, cam = self._overhead_sample
+        return None if sample is None else (sample, cam)
+
+    def _lens(self, now, T_cam, presenter, out, jog_lens, motion, follow=None) -> None:
         lo, hi = self.robot_cfg.camera.hfov_range_deg
         if jog_lens is not None:
             zoom, focus = jog_lens
@@ -568,12 +617,15 @@ class RobotController:
             return
         if motion != "auto" or self.scene is None or out is None:
             return
-        cam0 = self._camera_at(self.track.stamp) if self.track else None
+        if follow is not None:  # following the overhead estimate: the zoom holds, the focus follows her
+            self.focus = self.zf.focus_only(self.scene, CYCLE_S, T_cam[:3, 3], presenter, self.focus, now=now,
+                                            presenter_stamp=self.presenter_stamp)
+            return
+        tr, cam0 = self.track, (self._camera_at(self.track.stamp) if self.track else None)
         face = None
-        if cam0 is not None and self.track is not None:  # the ray through the middle of the head
-            tr = self.track
+        if cam0 is not None and tr is not None:  # the ray through the middle of the head
             face = framing.pixel_direction(tr.x, tr.y - 0.5 * tr.h, tr.width, tr.height, cam0[1], cam0[0])
-        zo = self.zf.update(self.track, self.scene, self.hfov, CYCLE_S, T_cam[:3, 3], presenter,
+        zo = self.zf.update(tr, self.scene, self.hfov, CYCLE_S, T_cam[:3, 3], presenter,
                             out.inside_roi, self.focus, now=now,
                             frame_hfov_deg=cam0[1] if cam0 is not None else None,
                             presenter_stamp=self.presenter_stamp if presenter is not None else None,
@@ -584,7 +636,9 @@ class RobotController:
     def _settle(self, now: float, out: framing.FramingOutput | None) -> None:
         if self.settle != "switching":
             return
-        ok = out is not None and out.inside_roi and abs(self.height_error) <= 0.10 and self.phase != "no_track"
+        # a take settles on the camera's own track: never while following the overhead estimate
+        ok = (out is not None and out.inside_roi and abs(self.height_error) <= 0.10
+              and self.phase not in ("no_track", "overhead"))
         if ok:
             self.settle_ok_since = now if self.settle_ok_since is None else self.settle_ok_since
             if now - self.settle_ok_since >= self.params.settle_hold_s:
