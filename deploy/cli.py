@@ -35,11 +35,12 @@ def _delegate(target: str, argv: list[str]) -> int:
     return int(rc or 0)
 
 
-def _client(connect: list[str] | None):
-    """A client of the running studio; signs in with the default studio's bus credentials."""
+def _client(connect: list[str] | None, config: str | None = None):
+    """A client of the running studio; signs in with its config's bus credentials (the default
+    studio's unless ``config`` names another)."""
     from middleware.session import open_studio_client
 
-    return open_studio_client(load_studio(), connect or ["tcp/127.0.0.1:7447"])
+    return open_studio_client(load_studio(config), connect or ["tcp/127.0.0.1:7447"])
 
 
 def _statuses(session, wait_s: float) -> dict[str, tuple[schemas.ServiceStatus, float]]:
@@ -67,7 +68,7 @@ def _alive(session) -> list[str]:
 
 
 def cmd_status(args) -> int:
-    s = _client(args.connect)
+    s = _client(args.connect, args.config)
     try:
         alive = _alive(s)
         sts = _statuses(s, 1.5)
@@ -89,7 +90,7 @@ def cmd_status(args) -> int:
 
 
 def cmd_devices(args) -> int:
-    s = _client(args.connect)
+    s = _client(args.connect, args.config)
     try:
         alive = _alive(s)
         studio = None
@@ -201,6 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, fn in (("status", cmd_status), ("devices", cmd_devices)):
         q = sub.add_parser(name, help=f"{name} of the running studio")
         q.add_argument("--connect", action="append", metavar="ENDPOINT")
+        q.add_argument("--config", help=f"studio YAML whose data_dir holds the bus credentials (default {DEFAULT_STUDIO})")
         q.set_defaults(fn=fn)
     r = sub.add_parser("run", help="run one configured service in the foreground (systemd)")
     r.add_argument("name")
@@ -226,9 +228,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unrecognized arguments: {' '.join(rest)}")
     if args.cmd == "up":
         return cmd_up(args)
-    if args.cmd in ("run", "router"):
+    try:
         return args.fn(args)
-    return args.fn(args)
+    except ConfigError as exc:  # a bad config or missing bus credentials: the message, not a traceback
+        print(f"studio {args.cmd}: {exc}", file=sys.stderr)
+        return 2
 
 
 def entry() -> None:

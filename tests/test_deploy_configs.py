@@ -46,3 +46,20 @@ def test_the_ptz_studio_plays_a_demo_that_scripts_its_own_robots():
     assert set(load_scenario(cfg.sim.scenario).robots) == {r.id for r in cfg.robots}
     ptz = cfg.robot("ptz1")
     assert ptz.model == "PTZ" and ptz.driver["type"] == "visca"
+
+
+@pytest.mark.parametrize("cmd", ["status", "devices"])
+def test_studio_status_without_bus_credentials_says_so_and_exits_2(tmp_path: Path, cmd: str):
+    """A client command on a host without the studio's bus credentials gets the message naming the
+    missing file, not a traceback; ``--config`` names the studio whose data_dir holds them."""
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "studio.yaml"
+    text = (REPO_ROOT / "deploy/studio.yaml").read_text()
+    cfg.write_text(text.replace("\ndata_dir: data\n", f"\ndata_dir: {tmp_path / 'data'}\n"))
+    r = subprocess.run([sys.executable, "-m", "deploy.cli", cmd, "--config", str(cfg),
+                        "--connect", "tcp/127.0.0.1:9"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert f"studio {cmd}: no bus credentials for 'operator'" in r.stderr
+    assert str(tmp_path / "data" / "zenoh-auth") in r.stderr and "Traceback" not in r.stderr
