@@ -328,22 +328,6 @@ def test_clock_rate_follows_a_half_speed_sim_clock_and_restarts_with_a_new_one()
     assert c.rate == pytest.approx(1.0)
 
 
-def test_cycles_missed_in_a_stall_are_run_when_it_ends_and_a_jumped_clock_resynchronises():
-    """Real time: a controller preempted for 60 ms of robot clock runs the 15 cycles it missed (so
-    the motion, zoom and focus lose no robot time), on the same 4 ms grid; a stall beyond the
-    catch-up limit, or a clock that went back (a new sim), restarts the grid at the clock."""
-    from services.robot_controller.service import CATCH_UP_CYCLES, CYCLE_S, due_cycles
-
-    assert due_cycles(1.000, 1.004) == [pytest.approx(1.004)]
-    assert due_cycles(1.000, 1.010) == [pytest.approx(1.004)]  # drift within RESYNC_CYCLES: the grid
-    times = due_cycles(1.000, 1.060)
-    assert len(times) == 15 and times[0] == pytest.approx(1.004) and times[-1] == pytest.approx(1.060)
-    assert np.allclose(np.diff(times), CYCLE_S)
-    assert due_cycles(1.000, 1.0 + (CATCH_UP_CYCLES + 5) * CYCLE_S) == [pytest.approx(1.0 + (CATCH_UP_CYCLES + 5) * CYCLE_S)]
-    assert due_cycles(5.000, 0.2) == [0.2]
-    assert due_cycles(-math.inf, 0.3) == [0.3]  # the first cycle
-
-
 def test_a_control_loop_that_dies_stops_the_controller_with_an_error(router, monkeypatch):
     """A control loop that raises ends the controller process with an error (the launcher then
     restarts it) instead of leaving a live service that takes commands and drives nothing."""

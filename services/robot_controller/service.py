@@ -105,25 +105,6 @@ log = logging.getLogger("studio.controller")
 CYCLE_S = trajectory.CYCLE_S
 CLOCK_RESTART_S = 1.0  # the robot clock jumping back by more than this: a restarted sim, a new clock
 RESYNC_CYCLES = 5  # real time: how far (in cycles) the cycle grid may drift from the robot clock
-CATCH_UP_CYCLES = 25  # real time: after a stall, at most this many missed cycles are run at once
-
-
-def due_cycles(last: float, clock: float) -> list[float]:
-    """Real time: the cycle times to run now, after the cycle at ``last``, with the robot clock at
-    ``clock``. Normally the next one on the 4 ms grid. After a stall (the process preempted, a slow
-    callback) every missed cycle up to ``CATCH_UP_CYCLES``: each steps the trajectory, the framing
-    law and the lens by one cycle, so a stall costs the motion no robot time (skipping them would
-    slow every move, zoom and focus by the share of cycles lost). A clock that jumped — a new sim
-    clock, or a stall longer than that — resynchronises the grid to it."""
-    if not math.isfinite(last):
-        return [clock]  # the first cycle
-    nxt = last + CYCLE_S
-    if abs(nxt - clock) <= RESYNC_CYCLES * CYCLE_S:
-        return [nxt]
-    n = int(math.floor((clock - nxt) / CYCLE_S + 1e-9)) + 1
-    if 1 < n <= CATCH_UP_CYCLES:
-        return [nxt + i * CYCLE_S for i in range(n)]
-    return [clock]
 
 
 class ClockRate:
@@ -955,9 +936,7 @@ class ControllerService:
     def run_realtime(self) -> None:
         """One 4 ms cycle per 4 ms of the robot's clock: a cycle steps the trajectory by CYCLE_S,
         so under a simulator at realtime_factor r the cycles come every CYCLE_S / r of wall time
-        (a cycle per 4 ms of wall time would drive the robot 1 / r times faster than its limits).
-        Cycles missed in a stall are run when it ends (:func:`due_cycles`); the setpoint sent is
-        the newest, stamped with its cycle's time, so the robot judges its speed over the stall."""
+        (a cycle per 4 ms of wall time would drive the robot 1 / r times faster than its limits)."""
         next_t = time.monotonic()
         now = -math.inf
         while not self.svc.stop.is_set():
@@ -968,14 +947,10 @@ class ControllerService:
                 # cycle, and the setpoints say so to the robot), re-synchronised to the robot clock
                 # when they drift more than RESYNC_CYCLES from it
                 clock = self.sim_now + rate * (time.monotonic() - self.sim_wall)
-                times = due_cycles(now, clock)
-                now = times[-1]
+                now = now + CYCLE_S if abs(now + CYCLE_S - clock) <= RESYNC_CYCLES * CYCLE_S else clock
                 if ready:
-                    for t in times:  # only the newest setpoint is sent: the robot's target now
-                        sp = self.ctl.cycle(t)
+                    sp = self.ctl.cycle(now)
                     track = self.last_track
-                    if len(times) > 1:
-                        self.svc.counters["cycles_caught_up"] += len(times) - 1
             if abs(rate - self.svc.gauges.get("clock_rate", 1.0)) > 0.05:
                 log.info("%s: the robot clock runs at %.2f x wall time", self.robot.id, rate)
             self.svc.gauges["clock_rate"] = round(rate, 3)
