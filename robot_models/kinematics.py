@@ -212,12 +212,24 @@ def model(name: str) -> RobotModel:
 
 # ------------------------------------------------------------------------------------ forward kinematics
 
+_EYE3 = np.eye(3)
+_SKEW: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # axis → (K, K @ K): a model's few joint axes
+
+
+def _skew(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    key = np.asarray(axis, float).tobytes()
+    if key not in _SKEW:
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]], float)
+        _SKEW[key] = (K, K @ K)
+    return _SKEW[key]
+
+
 def _axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices (…, 3, 3) about a fixed unit ``axis`` by ``angle`` (…)."""
+    """Rotation matrices (…, 3, 3) about a fixed unit ``axis`` by ``angle`` (…), Rodrigues' formula."""
     angle = np.asarray(angle, float)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    K, KK = _skew(axis)
     s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    return _EYE3 + s * K + (1.0 - c) * KK
 
 
 def _check_q(m: RobotModel, Q: np.ndarray) -> np.ndarray:
@@ -238,10 +250,9 @@ def fk_batch(m: RobotModel, Q: np.ndarray, links: tuple[str, ...] | None = None)
     k = 0
     for j in m.chain:
         T = T @ j.origin
-        if j.revolute:
-            M = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
-            M[:, :3, :3] = _axis_rotation(j.axis, Q[:, k])
-            T = T @ M
+        if j.revolute:  # T @ [[R, 0], [0, 1]]: only the rotation block changes
+            T = T.copy()
+            T[:, :3, :3] = T[:, :3, :3] @ _axis_rotation(j.axis, Q[:, k])
             k += 1
         if links is None or j.child in links:
             out[j.child] = T
@@ -272,19 +283,17 @@ def jacobian(m: RobotModel, q: np.ndarray, frame: str = "camera_optical") -> np.
         if j.revolute:
             axes.append(T[:3, :3] @ j.axis)
             origins.append(T[:3, 3].copy())
-            M = np.eye(4)
-            M[:3, :3] = _axis_rotation(j.axis, q[len(axes) - 1])
-            T = T @ M
+            T = T.copy()
+            T[:3, :3] = T[:3, :3] @ _axis_rotation(j.axis, q[len(axes) - 1])
         if j.child == frame:
             target = T
             break
     if target is None:
         raise KinematicsError(f"{m.name} has no link {frame!r}")
     J = np.zeros((6, m.dof))
-    p = target[:3, 3]
-    for i, (z, o) in enumerate(zip(axes, origins)):
-        J[:3, i] = np.cross(z, p - o)
-        J[3:, i] = z
+    Z, O = np.array(axes), np.array(origins)
+    J[:3, :len(axes)] = np.cross(Z, target[:3, 3] - O).T
+    J[3:, :len(axes)] = Z.T
     return J
 
 

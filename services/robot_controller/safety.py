@@ -254,12 +254,10 @@ def link_points(m: K.RobotModel, Q: np.ndarray, base_T: np.ndarray, per_segment:
     frames = K.fk_batch(m, np.atleast_2d(Q))
     names = [n for n in m.link_names[2:]]  # skip the base and the shoulder (they turn on the spot)
     O = np.stack([frames[n][:, :3, 3] for n in [m.link_names[1]] + names], axis=1)  # (N, L, 3)
-    pts = [O[:, :1]]
-    for i in range(1, O.shape[1]):
-        a, b = O[:, i - 1:i], O[:, i:i + 1]
-        for t in np.linspace(0, 1, per_segment + 2)[1:]:
-            pts.append(a + t * (b - a))
-    P = np.concatenate(pts, axis=1)
+    a, d = O[:, :-1, None], (O[:, 1:] - O[:, :-1])[:, :, None]  # each segment's start and span
+    ts = np.linspace(0, 1, per_segment + 2)[1:, None]  # per segment: its inner points and its end
+    seg = (a + ts * d).reshape(O.shape[0], -1, 3)
+    P = np.concatenate([O[:, :1], seg], axis=1)
     R, t = np.asarray(base_T)[:3, :3], np.asarray(base_T)[:3, 3]
     return P @ R.T + t
 
@@ -310,14 +308,15 @@ class MotionGuard:
         (one batched forward-kinematics call).
         """
         q, dq = np.asarray(q, float), np.asarray(dq, float)
-        ko0, ws0 = self.clearances(q[None], presenter_xy)
-        clearance = float(ko0[0] + self.radius) if presenter_xy is not None else math.inf
         scales = np.linspace(1.0, 0.0, 17)[:-1]  # 1, 15/16, …, 1/16
         steps = np.linspace(0.0, 1.0, 9)[1:] * self.horizon_s
         Q = q[None, None] + (scales[:, None, None] * steps[None, :, None]) * dq[None, None]
         Q = self.m.clamp(Q.reshape(-1, self.m.dof))
-        ko, ws = self.clearances(Q, presenter_xy)
-        ko, ws = ko.reshape(len(scales), len(steps)), ws.reshape(len(scales), len(steps))
+        # the pose now and the horizon's grid in one batched forward-kinematics call
+        ko, ws = self.clearances(np.concatenate([q[None], Q]), presenter_xy)
+        ko0, ws0 = ko[:1], ws[:1]
+        clearance = float(ko0[0] + self.radius) if presenter_xy is not None else math.inf
+        ko, ws = ko[1:].reshape(len(scales), len(steps)), ws[1:].reshape(len(scales), len(steps))
         ko_ok = np.all((ko >= 0) | (ko >= ko0[0] - 1e-9), axis=1)
         ws_ok = np.all((ws >= 0) | (ws >= ws0[0] - 1e-9), axis=1) | (not workspace)
         ok = ko_ok & ws_ok
