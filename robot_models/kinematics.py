@@ -27,6 +27,7 @@ frame: ``pan = atan2(a_y, a_x)`` (0 = base +x, positive counter-clockwise seen f
 """
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -228,6 +229,9 @@ def _axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotation matrices (…, 3, 3) about a fixed unit ``axis`` by ``angle`` (…), Rodrigues' formula."""
     angle = np.asarray(angle, float)
     K, KK = _skew(axis)
+    if angle.size == 1:  # one pose (the control cycle's case): scalar trigonometry
+        a = float(angle.reshape(()))
+        return (_EYE3 + math.sin(a) * K + (1.0 - math.cos(a)) * KK).reshape(angle.shape + (3, 3))
     s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
     return _EYE3 + s * K + (1.0 - c) * KK
 

@@ -305,25 +305,32 @@ class MotionGuard:
         Allowed is a motion whose whole horizon is clear, or not getting worse where a clearance is
         already violated. ``workspace=False`` checks the keep-out only (a recovery move, planned to
         end inside the box, may pass poses where the box clearance dips on its way back). The largest allowed scale of ``dq`` is taken from a grid of 1/16 steps
-        (one batched forward-kinematics call).
+        (batched forward kinematics: the full motion first, the smaller scales only when it is not
+        allowed).
         """
         q, dq = np.asarray(q, float), np.asarray(dq, float)
         scales = np.linspace(1.0, 0.0, 17)[:-1]  # 1, 15/16, …, 1/16
         steps = np.linspace(0.0, 1.0, 9)[1:] * self.horizon_s
         Q = q[None, None] + (scales[:, None, None] * steps[None, :, None]) * dq[None, None]
-        Q = self.m.clamp(Q.reshape(-1, self.m.dof))
-        # the pose now and the horizon's grid in one batched forward-kinematics call
-        ko, ws = self.clearances(np.concatenate([q[None], Q]), presenter_xy)
+        Q = self.m.clamp(Q.reshape(-1, self.m.dof)).reshape(len(scales), len(steps), self.m.dof)
+        # the pose now and the full motion's horizon first (one batched forward kinematics): the
+        # usual case, clear, needs no other scale
+        ko, ws = self.clearances(np.concatenate([q[None], Q[0]]), presenter_xy)
         ko0, ws0 = ko[:1], ws[:1]
         clearance = float(ko0[0] + self.radius) if presenter_xy is not None else math.inf
-        ko, ws = ko[1:].reshape(len(scales), len(steps)), ws[1:].reshape(len(scales), len(steps))
-        ko_ok = np.all((ko >= 0) | (ko >= ko0[0] - 1e-9), axis=1)
-        ws_ok = np.all((ws >= 0) | (ws >= ws0[0] - 1e-9), axis=1) | (not workspace)
-        ok = ko_ok & ws_ok
-        if ok[0]:
+
+        def allowed(ko: np.ndarray, ws: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            ko_ok = np.all((ko >= 0) | (ko >= ko0[0] - 1e-9), axis=-1)
+            ws_ok = np.all((ws >= 0) | (ws >= ws0[0] - 1e-9), axis=-1) | (not workspace)
+            return ko_ok, ws_ok
+
+        ko_ok, ws_ok = allowed(ko[1:], ws[1:])
+        if ko_ok and ws_ok:
             return GuardResult(dq, 1.0, "", clearance)
-        reason = "keep-out" if not ko_ok[0] else "workspace"
-        good = np.flatnonzero(ok)
+        reason = "keep-out" if not ko_ok else "workspace"
+        ko, ws = self.clearances(Q[1:].reshape(-1, self.m.dof), presenter_xy)
+        ko_ok, ws_ok = allowed(ko.reshape(len(scales) - 1, len(steps)), ws.reshape(len(scales) - 1, len(steps)))
+        good = np.flatnonzero(ko_ok & ws_ok) + 1
         # the first allowed scale from the top (larger scales reach further, so are checked first)
         s = float(scales[good[0]]) if good.size else 0.0
         return GuardResult(dq * s, s, reason, clearance)
