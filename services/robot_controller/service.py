@@ -145,9 +145,9 @@ class ControllerParams(BaseModel):
     settle_timeout_s: float = Field(6.0, gt=0, le=60)
     settle_hold_s: float = Field(0.2, ge=0, le=5)  # inside the ROI and h within ±10 % this long = settled
     presenter_max_age_s: float = Field(1.0, gt=0)
-    # after the camera's 2D track is lost (occluded, a loss declared, the tracker silent), automatic
-    # framing follows the overhead estimate projected into the camera for at most this long, so she
-    # is in the scene's ROI when she reappears; 0 holds at once (the paper's behaviour)
+    # while the camera's tracker reports its track lost (occluded, a loss declared, a re-init under
+    # way), automatic framing follows the overhead estimate projected into the camera for at most
+    # this long, so she is in the scene's ROI when she reappears; 0 holds at once (the paper's)
     follow_overhead_s: float = Field(8.0, ge=0, le=60)
     lockstep: bool | None = None  # default: studio.sim.lockstep
     track_wait_s: float = Field(1.0, gt=0, le=10)
@@ -550,7 +550,10 @@ class RobotController:
         elif d.motion == "stop" or (d.motion == "auto" and self.scene is None):
             self.phase = "holding" if d.motion == "stop" else "idle"
         elif d.motion == "auto":
-            track, cam0 = follow if follow is not None else (self.track, self._camera_at(self.track.stamp) if self.track else None)
+            if follow is not None:
+                track, cam0 = follow
+            else:
+                track, cam0 = self.track, (self._camera_at(self.track.stamp) if self.track else None)
             out = self.law.update(track, T_cam, now, self.hfov, presenter, cam0)
             axes, self.phase = out.axes, ("overhead" if follow is not None else out.phase)
         else:
@@ -580,8 +583,8 @@ class RobotController:
         return sp
 
     def _overhead_track(self, now: float) -> tuple[framing.TrackSample, tuple[np.ndarray, float]] | None:
-        """The overhead estimate as the track to frame while the 2D track is lost (``follow_overhead_s``), with
-        the camera of its time: the configured presenter projected from the camera at the
+        """The overhead estimate as the track to frame while the 2D track is lost
+        (``follow_overhead_s``), with the camera of its time: the configured presenter projected from the camera at the
         estimate's time, like the handover's init; None when following it does not apply: a fresh
         tracking track; no fresh track at all (a silent tracker is a fault: hold); no fresh estimate;
         lost longer than ``follow_overhead_s`` or never tracked; the presenter behind the lens or far
@@ -590,7 +593,8 @@ class RobotController:
             return None
         if self.sup.watchdog.age(now) > self.params.watchdog_timeout_s:
             return None  # the tracker is silent (dead, or its link): the watchdog holds, as for any fault
-        if self.sup.watchdog.since_tracking(now) > self.params.follow_overhead_s or self._presenter_fresh(now) is None:
+        if (self.sup.watchdog.since_tracking(now) > self.params.follow_overhead_s
+                or self._presenter_fresh(now) is None):
             return None
         if self._overhead_sample is None or self._overhead_sample[0] != self.presenter_stamp:
             cam = self._camera_at(self.presenter_stamp)
