@@ -263,12 +263,27 @@ def fk_batch(m: RobotModel, Q: np.ndarray, links: tuple[str, ...] | None = None)
     return out
 
 
+# id(model) → (model, pose, frames) of the last pose asked (the model is held, so its id stays its own)
+_FK_LAST: dict[int, tuple["RobotModel", bytes, dict[str, np.ndarray]]] = {}
+
+
 def fk(m: RobotModel, q: np.ndarray) -> dict[str, np.ndarray]:
-    """Every link frame (4×4, base frame) for one joint vector ``q`` (rad)."""
+    """Every link frame (4×4, base frame) for one joint vector ``q`` (rad). The frames are
+    read-only: the last pose's are kept per model, because a control cycle asks for the same pose
+    more than once (its camera, then the motion mapper's pivot)."""
     q = _check_q(m, q)
     if q.ndim != 1:
         raise KinematicsError(f"fk takes one joint vector, got shape {q.shape}; use fk_batch")
-    return {k: v[0] for k, v in fk_batch(m, q[None]).items()}
+    key = q.tobytes()
+    last = _FK_LAST.get(id(m))
+    if last is None or last[0] is not m or last[1] != key:
+        frames = {k: v[0] for k, v in fk_batch(m, q[None]).items()}
+        for T in frames.values():
+            T.flags.writeable = False
+        if len(_FK_LAST) > 16:  # models come and go (a bench's perturbed robots): keep a few
+            _FK_LAST.clear()
+        last = _FK_LAST[id(m)] = (m, key, frames)
+    return dict(last[2])
 
 
 def fk_camera(m: RobotModel, Q: np.ndarray, frame: str = "camera_optical") -> np.ndarray:
