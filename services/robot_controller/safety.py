@@ -256,7 +256,7 @@ def link_points(m: K.RobotModel, Q: np.ndarray, base_T: np.ndarray, per_segment:
     O = np.stack([frames[n][:, :3, 3] for n in [m.link_names[1]] + names], axis=1)  # (N, L, 3)
     a, d = O[:, :-1, None], (O[:, 1:] - O[:, :-1])[:, :, None]  # each segment's start and span
     ts = np.linspace(0, 1, per_segment + 2)[1:, None]  # per segment: its inner points and its end
-    seg = (a + ts * d).reshape(O.shape[0], -1, 3)
+    seg = (a + ts * d).reshape(O.shape[0], (O.shape[1] - 1) * len(ts), 3)
     P = np.concatenate([O[:, :1], seg], axis=1)
     R, t = np.asarray(base_T)[:3, :3], np.asarray(base_T)[:3, 3]
     return P @ R.T + t
