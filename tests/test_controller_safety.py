@@ -264,3 +264,13 @@ def test_every_automatic_interface_stays_under_the_cap_and_the_brake_stops_in_10
             br.step_brake()
             n += 1
         assert (n + 1) * DT <= S.ESTOP_STOP_S + 1e-9  # + the cycle until the brake acts
+
+
+def test_link_points_of_no_poses_and_of_one_pose_are_consistent():
+    """The batched link points: none for no poses; one pose's points equal its row of a batch."""
+    m = K.model("RX160L")
+    none = S.link_points(m, np.zeros((0, m.dof)), np.eye(4))
+    one = S.link_points(m, m.home_q[None], np.eye(4))
+    batch = S.link_points(m, np.stack([m.home_q, m.home_q + 0.1]), np.eye(4))
+    assert none.shape == (0, one.shape[1], 3)
+    np.testing.assert_array_equal(batch[0], one[0])
