@@ -453,3 +453,87 @@ def test_walking_presenter_stays_in_the_left_third(name):
     held = [ins for t, u, v, ins in loop.frames if t > 2.0]
     assert np.mean(held) >= 0.95
     assert max(np.max(np.abs(dq) / loop.mapper.speed_cap) for *_, dq, _ in loop.cycles) <= 1.0 + 1e-9
+
+
+def _approach_focus(law: F.ZoomFocusLaw, d_of_t, overhead_late_s: float, overhead_every_s: float,
+                    t_end: float) -> list[tuple[float, float, float]]:
+    """The focus law's cycles (4 ms) for a presenter at distance d_of_t(t) straight ahead of a camera at
+    the origin (hfov 30°): a track every 40 ms, 20 ms after its frame, with her true size; the overhead
+    position ``overhead_late_s`` after its frame, only every ``overhead_every_s``. (t, target, truth)."""
+    scene = F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2)
+    fy = (W / 2) / math.tan(math.radians(30.0) / 2)
+    cam, face = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    out, track, oh, focus = [], None, None, 3.0
+    for i in range(int(round(t_end / 0.004))):
+        now = i * 0.004
+        k = math.floor((now - 0.02) / 0.04 + 1e-9)  # the newest frame whose track has come
+        if k >= 0:
+            t_k = k * 0.04
+            track = F.TrackSample(x=0.5 * W, y=0.45 * H, h=fy * 0.27 / d_of_t(t_k), vx=0, vy=0, stamp=t_k,
+                                  width=W, height=H)
+        j = math.floor((now - overhead_late_s) / overhead_every_s + 1e-9)
+        if j >= 0:
+            t_j = j * overhead_every_s
+            oh = (np.array([d_of_t(t_j), 0.0, 0.0]), t_j)
+        if track is None:
+            continue
+        zo = law.update(track, scene, 30.0, 0.004, cam, None if oh is None else oh[0], True, focus, now=now,
+                        presenter_stamp=None if oh is None else oh[1], face_direction=face)
+        focus = zo.focus_m
+        out.append((now, zo.focus_target_m, d_of_t(now)))
+    return out
+
+
+def test_focus_carries_a_late_overhead_distance_with_the_cameras_own_tracks():
+    """She walks to the camera at 1.5 m/s from 5 m and stops at 2 m; the overhead position comes
+    0.2 s after its frame and only every 0.35 s (a loaded overhead tracker). Its own range rate
+    cannot carry it (restarted at every gap), so it lags the walk by 10 % and more; carried by
+    the camera's tracks the focus target stays within 1.5 % of her distance, walking and standing,
+    and within 5 % in the 0.15 s after her sudden stop (the tracks' rate carries the newest track
+    over its latency)."""
+    def d(t):
+        return max(2.0, 5.0 - 1.5 * t)
+    out = _approach_focus(F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0)), d, 0.2, 0.35, 3.5)
+    err = [(t, abs(target - truth) / truth) for t, target, truth in out if t > 0.6]
+    assert max(e for t, e in err if not 2.0 <= t < 2.15) < 0.015
+    assert max(e for t, e in err) < 0.05
+    # the same inputs with no tracks covering the overhead's frame time: the range rate alone
+    stale = F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0), size_history_s=0.01)
+    err_stale = [abs(target - truth) / truth for t, target, truth in _approach_focus(stale, d, 0.2, 0.35, 3.5)
+                 if 0.6 < t < 2.0]
+    assert max(err_stale) > 0.10
+
+
+def test_focus_size_history_follows_the_tracks_and_restarts_after_a_gap():
+    zf = F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0))
+    scene = F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2)
+    for k, h in enumerate([80.0, 80.0, 80.0]):
+        zf.update(_track(0.5, 0.45, h=h, stamp=0.04 * k), scene, 30.0, 0.004)
+    g = math.log(80.0 * math.tan(math.radians(15.0)))
+    assert zf.size_at(0.06) == pytest.approx(g)
+    assert zf.size_at(0.2) is None and zf.size_at(-0.1) is None
+    zf.update(_track(0.5, 0.45, h=100.0, stamp=1.0), scene, 30.0, 0.004)  # 0.92 s later: a restart
+    assert zf.size_at(0.06) is None
+    assert zf.size_at(1.0) == pytest.approx(math.log(100.0 * math.tan(math.radians(15.0))))
+
+
+def test_focus_without_the_overhead_uses_her_size_as_learnt_from_its_distances():
+    """A short presenter (head-and-shoulders 0.238 m, the law told 0.27 m): while the overhead gives
+    her distance, the law learns her size in the image; when the overhead is gone, D = f·h_m / h
+    with the learnt size holds within 1 %, where the told one is 13 % off."""
+    scene = F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2)
+    fy = (W / 2) / math.tan(math.radians(30.0) / 2)
+    zf = F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0), head_shoulder_m=0.27)
+    cam, face = np.zeros(3), np.array([1.0, 0.0, 0.0])
+
+    def track(t, d):
+        return F.TrackSample(x=0.5 * W, y=0.45 * H, h=fy * 0.238 / d, vx=0, vy=0, stamp=t, width=W, height=H)
+    for k in range(40):  # walking from 4 m to 2.5 m, the overhead with each frame
+        t, d = 0.04 * k, 4.0 - 0.0375 * k
+        zf.update(track(t, d), scene, 30.0, 0.004, cam, np.array([d, 0.0, 0.0]), True, 3.0, now=t,
+                  presenter_stamp=t, face_direction=face)
+    out = zf.update(track(1.6, 2.5), scene, 30.0, 0.004, cam, None, True, 2.5, now=1.6)
+    assert out.focus_target_m == pytest.approx(2.5, rel=0.01)
+    fresh = F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0), head_shoulder_m=0.27)  # never saw the overhead
+    assert fresh.update(track(1.6, 2.5), scene, 30.0, 0.004, focus_now_m=2.5).focus_target_m == \
+        pytest.approx(2.5 * 0.27 / 0.238, rel=0.01)

@@ -118,10 +118,38 @@ def test_zero_latency_acts_in_the_frames_own_interval_and_a_late_track_is_counte
         ctl.schedule(_track(k, 0.5 if k < 5 else 0.9), 0.0)
         moving += [t for t in _cycles(k) if np.max(np.abs(ctl.cycle(t).dq)) > 0]
     assert 5 / FPS <= moving[0] < 6 / FPS  # frame 5's own interval, as in the zero-latency lockstep
-    ctl.schedule(_track(3, 0.5), 0.01)  # due long before the cycles already run: late, used at the next
+    ctl.schedule(_track(7, 0.7), 0.01)  # due before the cycles already run: late, used at the next
     assert ctl.late_inputs == 1
     ctl.cycle(8 / FPS)
-    assert round(ctl.track.stamp * FPS) == 3
+    assert round(ctl.track.stamp * FPS) == 7 and ctl.track.x == pytest.approx(0.7 * W)
+
+
+def _track3d(k: int, x: float) -> schemas.Track3D:
+    return schemas.Track3D(frame_seq=k, sim_time=k / FPS, wall_time=0.0, x=x, y=2.0, z=0.0, spread=[0.05] * 3,
+                           likelihood=1.0, status="tracking")
+
+
+def test_a_track_released_after_a_newer_one_is_dropped_and_a_restarted_clock_is_taken():
+    """Frame 3's tracks had the longer latency and come due after frame 4's: the controller keeps
+    frame 4's (the latest), for the camera's track and the overhead position alike, and counts the
+    dropped ones; a track from a clock that went back by more than a second is a new clock's."""
+    ctl = _controller()
+    ctl.schedule(_track(3, 0.5), 0.10)
+    ctl.schedule(_track(4, 0.6), 0.01)
+    ctl.schedule(_track3d(3, 1.0), 0.10)
+    ctl.schedule(_track3d(4, 1.2), 0.01)
+    for k in range(3, 8):
+        for t in _cycles(k):
+            ctl.cycle(t)
+    assert round(ctl.track.stamp * FPS) == 4 and ctl.track.x == pytest.approx(0.6 * W)
+    assert ctl.presenter_stamp == pytest.approx(4 / FPS) and ctl.presenter[0] == pytest.approx(1.2)
+    assert ctl.older_inputs == 2
+    ctl.on_track(_track(4, 0.55))  # the same frame again is not older
+    assert ctl.track.x == pytest.approx(0.55 * W)
+    later = _track(60, 0.5)
+    ctl.on_track(later)
+    ctl.on_track(_track(2, 0.4))  # 2.32 s back: a restarted sim
+    assert round(ctl.track.stamp * FPS) == 2 and ctl.older_inputs == 2
 
 
 def test_a_handover_look_at_acts_at_its_frames_time_plus_latency_and_a_refusal_is_reported():

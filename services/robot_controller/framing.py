@@ -62,7 +62,10 @@ Conventions (departures the paper leaves open):
   target beyond the zoom range is reported (``zoom_limit``), the lens rests at that end.
 - focus: distance camera → presenter from the overhead 3D position when given (paper Sec. III-F),
   else from h and the presenter's known head-and-shoulders height: D = f·h_m / h_px; the focus
-  servo follows at its own speed.
+  servo follows at its own speed. Departure: the overhead distance is carried from the overhead's
+  frame to the present by the camera's own tracks (her angular size goes as 1/D), since the
+  overhead comes later and less regularly than the camera's own tracker, and a walk to camera at
+  1.5 m/s leaves the 5 % depth budget at 2 m within 70 ms.
 
 Then :class:`MotionMapper` turns the axis speeds into joint velocities through the pivot's
 Jacobian (damped least squares, robot_models.kinematics.camera_twist_to_joint_velocity), holding the
@@ -525,6 +528,9 @@ class SizeRateEstimator:
 
 
 ZoomLimit = Literal["ok", "wide_limit", "tele_limit"]
+# the presenter's size as learnt from the overhead keeps this much of its old value per overhead
+# position: about ten positions' average (each is off by the overhead's centimetres)
+LEARN_KEEP = 0.9
 
 
 @dataclass(frozen=True)
@@ -554,9 +560,16 @@ class ZoomFocusLaw:
     below ``stop_tolerance`` once the presenter's size is steady. Zooming in waits while the
     presenter is outside the ROI.
 
-    Focus: the distance camera → presenter from the overhead 3D position, carried to ``now`` along
-    its range rate, else from h and the presenter's head-and-shoulders height (D = f·h_m / h_px);
-    the focus servo moves towards it at its speed in dioptres.
+    Focus: the distance camera → presenter from the overhead 3D position, carried from the overhead's
+    frame to ``now`` by the camera's own image: her angular size a = h·tan(hfov/2) goes as 1/D, so
+    D(now) = D(t_oh) · a(t_oh) / a(now), with a from the tracks (smoothed, taken at the overhead's
+    frame time from their history, carried from the newest track to ``now`` along s). The camera
+    sees every frame with a tracker's latency, the overhead comes later and less regularly; its
+    range rate carries it only when the tracks do not cover its time. Without an overhead
+    position (lost, or older than the controller keeps): D = f·h_m / h_px from h and her
+    head-and-shoulders height h_m as learnt where the overhead's distances met the tracks, or the
+    told ``head_shoulder_m`` before any did. The focus servo moves towards it at its speed in
+    dioptres.
     """
 
     def __init__(self, hfov_range_deg: tuple[float, float] = (8.0, 60.0),
@@ -565,7 +578,8 @@ class ZoomFocusLaw:
                  stop_tolerance: float = 0.02, head_shoulder_m: float = 0.27,
                  lens: LensModel = LensModel(), feed_forward_gain: float = 1.0,
                  lookahead_s: float = 0.2, steady_rate: float = 0.05,
-                 max_extrapolation_s: float = 0.3, size_max_age_s: float = 0.3):
+                 max_extrapolation_s: float = 0.3, size_max_age_s: float = 0.3,
+                 size_history_s: float = 2.0):
         if not 0 < hfov_range_deg[0] < hfov_range_deg[1] < 170:
             raise FramingError(f"hfov_range_deg {hfov_range_deg}: need 0 < min < max < 170")
         if not 0 < focus_range_m[0] < focus_range_m[1]:
@@ -582,12 +596,39 @@ class ZoomFocusLaw:
         self.max_extrapolation_s, self.size_max_age_s = max_extrapolation_s, size_max_age_s
         self.size = SizeRateEstimator()
         self.range = SizeRateEstimator()
+        self.size_history_s = size_history_s
+        # log(D · h_px · tan(hfov/2)) of the presenter, learnt wherever an overhead distance meets the
+        # tracks: D from h without the overhead then needs no told height (kept across scenes: it is hers)
+        self._learned: float | None = None
+        self._learned_stamp: float | None = None
         self.reset()
 
     def reset(self) -> None:
         self._zooming = False
         self.size.reset()
         self.range.reset()
+        # (stamp, log angular size) of every track of the current stretch (no gap above reset_gap_s)
+        self._sizes: list[tuple[float, float]] = []
+
+    def _note_size(self, g: float, stamp: float) -> None:
+        if self._sizes and self._sizes[-1][0] == stamp:
+            return  # the same sample again (the law runs every cycle, samples come per frame)
+        if self._sizes and not 0.0 < stamp - self._sizes[-1][0] <= self.size.reset_gap_s:
+            self._sizes.clear()  # a gap, or time going back: another stretch of tracks
+        self._sizes.append((stamp, g))
+        while self._sizes[0][0] < stamp - self.size_history_s:
+            self._sizes.pop(0)
+
+    def size_at(self, stamp: float) -> float | None:
+        """The log angular size at ``stamp`` (interpolated between tracks), None outside the
+        tracks' history."""
+        h = self._sizes
+        if not h or not h[0][0] <= stamp <= h[-1][0]:
+            return None
+        for (t0, g0), (t1, g1) in zip(reversed(h[:-1]), reversed(h[1:])):
+            if t0 <= stamp <= t1:
+                return g0 if t1 == t0 else g0 + (g1 - g0) * (stamp - t0) / (t1 - t0)
+        return h[-1][1]
 
     def size_rate(self, now: float) -> float:
         """The presenter's angular-size rate s (1/s): from the tracks, else from the overhead range."""
@@ -621,6 +662,7 @@ class ZoomFocusLaw:
         tan_now = math.tan(math.radians(hfov_deg) / 2.0)
         tan_frame = math.tan(math.radians(frame_hfov) / 2.0)
         self.size.update(math.log(track.h * tan_frame), track.stamp)
+        self._note_size(math.log(track.h * tan_frame), track.stamp)
         D = None
         if presenter_world is not None and camera_world is not None:
             gap = np.asarray(presenter_world, float) - np.asarray(camera_world, float)
@@ -660,14 +702,32 @@ class ZoomFocusLaw:
         if scene.focus_mode == "fixed":
             target = float(scene.focus_m)
         elif D is not None and D > 1e-3:
-            since = 0.0 if presenter_stamp is None else min(max(now - presenter_stamp, 0.0), self.max_extrapolation_s)
-            target = D * math.exp(-self.range.rate * since)  # −log D advances at the range rate
+            target = self._carry(D, now, presenter_stamp, s, lag)
+        elif self._learned is not None and self._sizes:  # her size as learnt from the overhead's distances
+            target = math.exp(self._learned - self._sizes[-1][1] - s * lag)
         else:
             fy = (track.width / 2.0) / tan_frame  # fx = fy, square pixels
             target = fy * self.head_shoulder_m / track.h * math.exp(-s * lag)
         target = float(np.clip(target, *self.focus_range))
         focus = self._focus_step(min(max(focus_now, self.focus_range[0]), self.focus_range[1]), target, dt)
         return ZoomFocusOutput(hfov, zoom_rate, focus, ratio - 1.0, limit, target)
+
+    def _carry(self, D: float, now: float, presenter_stamp: float | None, s: float, lag: float) -> float:
+        """The overhead distance ``D`` of ``presenter_stamp`` carried to ``now`` (class docstring)."""
+        if presenter_stamp is None:
+            return D
+        if self._sizes and self.size.fresh(now, self.size_max_age_s):
+            newest, g = self._sizes[-1]
+            # a position newer than the newest track: the tracks' rate covers the rest
+            then = self.size_at(presenter_stamp) if presenter_stamp <= newest else g + s * (presenter_stamp - newest)
+            if then is not None:
+                if presenter_stamp != self._learned_stamp:  # log(D·a) = log(W/2 · her head-and-shoulders m)
+                    c = math.log(D) + then
+                    self._learned = c if self._learned is None else c + LEARN_KEEP * (self._learned - c)
+                    self._learned_stamp = presenter_stamp
+                return D * math.exp(then - (g + s * lag))
+        since = min(max(now - presenter_stamp, 0.0), self.max_extrapolation_s)
+        return D * math.exp(-self.range.rate * since)  # −log D advances at the range rate
 
     def _focus_step(self, focus_now: float, target: float, dt: float) -> float:
         """One servo step from ``focus_now`` towards ``target`` at the lens's dioptre rate."""

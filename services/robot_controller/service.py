@@ -221,6 +221,7 @@ class RobotController:
         self.inflight = latency.InFlight()
         self.last_cycle_t = -math.inf
         self.late_inputs = 0  # tracks due before a cycle already computed: applied at the next cycle
+        self.older_inputs = 0  # tracks older than the one held when they came: dropped
 
     # -- inputs ---------------------------------------------------------------
     def on_robot_state(self, s: schemas.RobotState) -> None:
@@ -240,12 +241,23 @@ class RobotController:
             self.z_ref = float((self.base_T @ K.fk(self.m, self.traj.q)["flange"])[2, 3])
             self.initialized = True
 
+    @staticmethod
+    def _older(stamp: float, held: float) -> bool:
+        """A track older than the one held (released after it: its latency was the longer one) is
+        dropped — keep the latest; a jump back by more than CLOCK_RESTART_S is a new clock."""
+        return held - CLOCK_RESTART_S <= stamp < held
+
     def on_track(self, t: schemas.Track2D) -> None:
+        if self.track is not None and self._older(t.sim_time, self.track.stamp):
+            self.older_inputs += 1
+            return
         self.sup.on_track(t.sim_time, t.status == "tracking")
         self.track = framing.TrackSample.from_msg(t)
 
     def on_track3d(self, t: schemas.Track3D) -> None:
-        if t.status == "tracking":
+        if self._older(t.sim_time, self.presenter_stamp):
+            self.older_inputs += 1
+        elif t.status == "tracking":
             self.presenter = np.array([t.x, t.y, t.z])
             self.presenter_stamp = t.sim_time
 
@@ -712,6 +724,7 @@ class ControllerService:
         self.ctl.schedule(t, self._latency_of(t.wall_time, "track_latency_ms" if isinstance(t, schemas.Track2D)
                                               else "track3d_latency_ms"))
         self.svc.gauges["tracks_late"] = float(self.ctl.late_inputs)
+        self.svc.gauges["tracks_older"] = float(self.ctl.older_inputs)
 
     def _on_track3d(self, t: schemas.Track3D, _key: str) -> None:
         with self.lock:
