@@ -185,3 +185,76 @@ def test_a_look_at_refused_as_outside_the_workspace_waits_before_the_next():
     for _ in range(30):
         s.frame((6.0, 0.5), status="lost")
     assert len(s.sent(look_key, "look_at")) == 3
+
+
+class TwoCameras:
+    """Frame k: the overhead estimate, both robots' states and both cameras' tracks of the TRUE
+    presenter (each camera's projection of where she really is)."""
+
+    CAMS = {"cam1": ("rx160l", ((0.0, -4.0, 1.6), (0.3, 0.2, 1.5))),  # in front of her
+            "cam2": ("rx90", ((4.5, 0.2, 1.6), (0.3, 0.2, 1.5)))}  # at her side, looking along −x
+
+    def __init__(self, **params):
+        self.studio = load_studio()
+        self.logic = HandoverLogic(self.studio, HandoverParams(retry_s=0.05, **params))
+        self.pose7 = {c: _look_at_pose7(*v[1]) for c, v in self.CAMS.items()}
+        self.k, self.commands, self.events = 0, [], []
+
+    def frame(self, true_xy, overhead_xy, cam2_on=None):
+        k, t = self.k, self.k * 0.04
+        self.k += 1
+        for d in [self.logic.on_track3d(schemas.Track3D(
+                frame_seq=k, sim_time=t, wall_time=100.0 + t, x=overhead_xy[0], y=overhead_xy[1], z=0.0,
+                spread=[0.05] * 3, likelihood=0.05, status="tracking"), wall=100.0 + t)]:
+            self.commands += d.commands
+        for cam, (robot, _) in self.CAMS.items():
+            pose7 = self.pose7[cam]
+            self.logic.on_robot_state(schemas.RobotState(
+                robot=robot, seq=k, sim_time=t, wall_time=100.0 + t, q=[0.0] * 6, qd=[0.0] * 6,
+                flange_pose=pose7, camera_pose=pose7, zoom_hfov_deg=40.0, focus_m=4.0))
+        for cam in self.CAMS:
+            xy = cam2_on if cam == "cam2" and cam2_on is not None else true_xy
+            p = project_presenter(pose7_matrix(self.pose7[cam]), 40.0, 640, 480, (xy[0], xy[1], 0.0),
+                                  self.studio.presenter.height_m)
+            cov = [0.0] * 16
+            cov[0] = cov[5] = 1.0
+            d = self.logic.on_track2d(schemas.Track2D(
+                camera=cam, frame_seq=k, sim_time=t, wall_time=100.0 + t, x=p.x, y=p.y, h=p.h, theta=p.theta,
+                covariance=cov, likelihood=0.8, status="tracking"), wall=100.0 + t)
+            self.commands += d.commands
+            self.events += d.events
+
+
+@pytest.mark.parametrize("agree", [0.15, None])
+def test_two_cameras_that_place_her_together_overrule_a_drifting_overhead_estimate(agree):
+    """The overhead estimate drifts 0.4 m sideways of cam1's line of sight (along cam2's): cam1's
+    confirmed track is 1.2·h from the projection, cam2's still near it. Their neck rays meet where
+    she is, at her size in both: cam1 keeps tracking. Without the rule, the distance test stops it."""
+    s = TwoCameras(cameras_agree_m=agree)
+    her = (0.3, 0.2)
+    for _ in range(10):
+        s.frame(her, her)
+    assert s.logic.tracking() == {"cam1": True, "cam2": True}
+    for _ in range(10):
+        s.frame(her, (0.7, 0.2))
+    stops = [m for k, m in s.commands if k == keys.tracker_command("cam1") and m.action == "stop"]
+    if agree is None:
+        assert stops and not s.logic.tracking()["cam1"]
+    else:
+        assert not stops and s.logic.tracking() == {"cam1": True, "cam2": True}
+        assert s.logic.counters["overhead_overruled"] >= 8
+
+
+def test_a_second_camera_on_someone_else_does_not_overrule_the_overhead():
+    """cam2 follows a person nearer its lens on the same line of sight (its neck ray still passes
+    through her, at twice her size there): the two tracks do not fit one presenter, and cam2's
+    own distance test finds it off too; cam1's distance test stops it as before."""
+    s = TwoCameras()
+    her = (0.3, 0.2)
+    for _ in range(10):
+        s.frame(her, her)
+    for _ in range(10):
+        s.frame(her, (0.7, 0.2), cam2_on=(2.5, 0.2))
+    assert [m for k, m in s.commands if k == keys.tracker_command("cam1") and m.action == "stop"]
+    # overruled only at the first frame, against cam2's track of the frame before (still on her)
+    assert s.logic.counters["overhead_overruled"] <= 1

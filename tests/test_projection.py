@@ -110,3 +110,24 @@ def test_marker_projection_matches_the_simulator(bullet, q_deg, hfov, point):
         assert err < 0.5
     finally:
         p.removeBody(body, physicsClientId=cid)
+
+
+def test_rays_meet_where_two_cameras_see_the_same_point_and_not_when_parallel_or_behind():
+    from services.handover.logic import pose7_matrix
+    from tests.test_handover_service import _look_at_pose7
+
+    pixel_ray, rays_meet, project_point = pj.pixel_ray, pj.rays_meet, pj.project_point
+
+    target = np.array([0.3, 0.2, 1.45])
+    rays = []
+    for cam in ((0.0, -4.0, 1.6), (4.5, 0.2, 1.6)):
+        T = pose7_matrix(_look_at_pose7(cam, target))
+        u, v, _ = project_point(T, 40.0, 640, 480, target)
+        rays.append(pixel_ray(T, 40.0, 640, 480, u, v))
+    point, gap = rays_meet(*rays)
+    assert point == pytest.approx(target, abs=1e-6) and gap == pytest.approx(0.0, abs=1e-6)
+    c, d = rays[0]
+    assert rays_meet((c, d), (c + np.array([0.5, 0.0, 0.0]), d)) is None  # parallel: no depth
+    assert rays_meet(rays[0], (rays[1][0], -rays[1][1])) is None  # behind the second camera
+    skew = (np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]))
+    assert rays_meet(skew, (np.array([2.0, -1.0, 0.3]), np.array([0.0, 1.0, 0.0])))[1] == pytest.approx(0.3)

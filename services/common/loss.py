@@ -260,6 +260,11 @@ class TrackMonitor:
         self._confirm_left, self._best = self.params.confirm_frames, 0.0
         self._fresh_ref = self.loss.p_ref <= 0
 
+    @property
+    def off_frames(self) -> int:
+        """Frames in a row the distance test has found the track away from the projection."""
+        return self._off
+
     def forget_reference(self) -> None:
         """The lock P_ref was learnt from was not the presenter: learn it again at the next lock."""
         self.loss.reset()

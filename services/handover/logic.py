@@ -19,7 +19,7 @@ from middleware.config import ConfigError, StudioConfig
 
 from services.common.loss import LossParams, LossTest, MonitorDecision, MonitorParams, TrackMonitor
 from .occlusion import LineOfSight, SetPiece, line_of_sight
-from .projection import OmegaPose, project_presenter
+from .projection import NECK_FRACTION, OmegaPose, pixel_ray, project_presenter, rays_meet
 
 # camera tracks: P_ref not below 0.3 (a lock on the presenter scores 0.5-0.9, see loss.py); no
 # self-recovery: a lost camera is re-initialized by the handover
@@ -66,6 +66,11 @@ class HandoverParams(BaseModel):
     init_min_visible: float = Field(0.6, ge=0, le=1)
     reanchor: bool = True
     reanchor_min_visible: float = Field(0.95, ge=0, le=1)
+    # two cameras against one overhead estimate: a confirmed track's distance test pauses while
+    # its neck ray and a second camera's confirmed track (itself near the projection) meet within
+    # cameras_agree_m, at a point where both tracks' sizes fit a presenter there (the overhead is
+    # off by more than its test allows: a drift of the particle filter, not the two tracks)
+    cameras_agree_m: float | None = Field(0.15, gt=0, le=1)
     # lockstep consumer (opt-in; bench/handover.py): acknowledge frame k once every camera's
     # Track2D of k is decided, so the sim's clock waits for the handover's commands, and decide on
     # overhead estimates of earlier frames only (not on whether this frame's arrived first), so a
@@ -265,7 +270,10 @@ class HandoverLogic:
             if cam.state != "reinitializing":
                 self._set(cam, "reinitializing", "", "")
         var_x = t.covariance[0] if t.covariance else 0.0
-        md = cam.monitor.update(t.likelihood, t.x, t.y, t.h, var_x, self._projection(cam, now))
+        projected = self._projection(cam, now)
+        if projected is not None and cam.state == "tracking" and self._cameras_agree(cam, t, projected):
+            projected = None  # the distance test pauses: two cameras place her, not the overhead
+        md = cam.monitor.update(t.likelihood, t.x, t.y, t.h, var_x, projected)
         if (md.changed and md.cause in REANCHOR_CAUSES and not cam.reanchored
                 and (cam.state == "tracking" or md.cause == "off_projection") and self._reanchor(cam, now, md)):
             return
@@ -302,6 +310,46 @@ class HandoverLogic:
             return None
         pose = self._project(cam, rs, ov)
         return pose if pose.depth_m > 0.05 else None
+
+    def _cameras_agree(self, cam: CameraHandover, t: schemas.Track2D, projected: OmegaPose) -> bool:
+        """Whether a second camera's confirmed track places the presenter where this camera's track
+        does, away from the overhead estimate (``cameras_agree_m`` in HandoverParams)."""
+        p = self.cams[cam.camera].monitor.params
+        if self.p.cameras_agree_m is None or projected.h <= 0 or (
+                abs(t.h / projected.h - 1.0) < p.off_scale - 1.0
+                and np.hypot(t.x - projected.x, t.y - projected.y) < 0.5 * p.off_x_h * projected.h):
+            return False  # near the projection: nothing to overrule
+        me = self._neck_ray(cam, t)
+        ov = self._usable_overhead(t.sim_time, self.p.match_s)
+        if me is None or ov is None:
+            return False
+        for other in self.cams.values():
+            o = other.last_track
+            if (other is cam or other.state != "tracking" or o is None or o.status != "tracking"
+                    or abs(o.sim_time - t.sim_time) > self.p.match_s or other.monitor.off_frames):
+                continue
+            ray = self._neck_ray(other, o)
+            met = rays_meet(me, ray) if ray is not None else None
+            if met is None or met[1] > self.p.cameras_agree_m:
+                continue
+            floor = (met[0][0], met[0][1], met[0][2] - NECK_FRACTION * self.height_m)
+            sizes = []
+            for c, tr in ((cam, t), (other, o)):
+                rs = _nearest(self.robot_states.get(c.robot, ()), tr.sim_time, self.p.match_s)
+                pose = self._project(c, rs, schemas.Track3D(
+                    frame_seq=-1, sim_time=tr.sim_time, wall_time=0.0, x=floor[0], y=floor[1], z=ov.z,
+                    spread=[0.0] * 3, likelihood=1.0, status="tracking"))
+                sizes.append(tr.h / pose.h if pose.h > 0 else 0.0)
+            if all(1.0 / p.off_scale <= r <= p.off_scale for r in sizes):
+                self.counters["overhead_overruled"] += 1
+                return True
+        return False
+
+    def _neck_ray(self, cam: CameraHandover, t: schemas.Track2D):
+        rs = _nearest(self.robot_states.get(cam.robot, ()), t.sim_time, self.p.match_s)
+        if rs is None:
+            return None
+        return pixel_ray(pose7_matrix(rs.camera_pose), rs.zoom_hfov_deg, cam.width, cam.height, t.x, t.y)
 
     def _sight(self, state: schemas.RobotState, ov: schemas.Track3D) -> LineOfSight:
         """How much of the presenter the camera of ``state`` sees past the surveyed set pieces."""

@@ -102,3 +102,31 @@ def project_presenter(world_T_optical: np.ndarray, hfov_deg: float, width: int, 
     inside = (point_in_view(nu, nv, nd, width, height, margin_px)
               and point_in_view(tu, tv, td, width, height, margin_px))
     return OmegaPose(x=float(nu), y=float(nv), h=float(h), theta=float(theta), depth_m=float(nd), in_view=inside)
+
+
+def pixel_ray(world_T_optical: np.ndarray, hfov_deg: float, width: int, height: int,
+              u: float, v: float) -> tuple[np.ndarray, np.ndarray]:
+    """(camera centre, unit world direction) of the ray through pixel (u, v)."""
+    T = np.asarray(world_T_optical, float)
+    fx, fy, cx, cy = intrinsics(hfov_deg, width, height)
+    d = T[:3, :3] @ np.array([(u - cx) / fx, (v - cy) / fy, 1.0])
+    return T[:3, 3].copy(), d / np.linalg.norm(d)
+
+
+def rays_meet(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray],
+              min_angle_deg: float = 5.0) -> tuple[np.ndarray, float] | None:
+    """Where two rays (centre, unit direction) come closest: (midpoint of the closest points, their
+    distance in metres); None when they are nearly parallel (less than ``min_angle_deg`` apart,
+    no depth from them) or meet behind either camera."""
+    (p, d), (q, e) = a, b
+    w = p - q
+    c = float(d @ e)
+    den = 1.0 - c * c
+    if den < math.sin(math.radians(min_angle_deg)) ** 2:
+        return None
+    s = (c * float(e @ w) - float(d @ w)) / den
+    t = (float(e @ w) - c * float(d @ w)) / den
+    if s <= 0 or t <= 0:
+        return None
+    x, y = p + s * d, q + t * e
+    return (x + y) / 2.0, float(np.linalg.norm(x - y))

@@ -32,6 +32,12 @@ sees past the set:
    the tracker coast with him in full view (partial_occlusion cam2), and a face-detection lock at
    1.7x scale was rejected as he walked back in (leave_and_return cam2): each a false loss before.
 
+Two cameras against one overhead estimate (not in the paper): a confirmed track's distance test
+pauses while its neck ray and a second camera's confirmed track, itself near the projection, meet
+within ``cameras_agree_m`` at a point where both tracks' sizes fit the presenter — the overhead's
+particle filter can drift a few decimetres with a tight spread, and the test would otherwise
+re-anchor (or stop) a track that is on her.
+
 The same holds at start-up and after a tracker restart: a tracker that reports ``initializing``
 (or ``lost`` by its own tests) is initialized from the overhead estimate, and a lock the tracker
 found by itself (its automatic face detection) is confirmed like any other initialization.
