@@ -537,3 +537,21 @@ def test_focus_without_the_overhead_uses_her_size_as_learnt_from_its_distances()
     fresh = F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0), head_shoulder_m=0.27)  # never saw the overhead
     assert fresh.update(track(1.6, 2.5), scene, 30.0, 0.004, focus_now_m=2.5).focus_target_m == \
         pytest.approx(2.5 * 0.27 / 0.238, rel=0.01)
+
+
+def test_focus_follows_the_overhead_while_the_camera_has_no_track_of_her():
+    """Her track is lost (the handover re-initializes it) while she walks on: the zoom stays, the
+    focus follows the overhead position, to her face at the height the tracks last showed it."""
+    scene = F.SceneFraming(roi=(0.4, 0.3, 0.6, 0.6), target_height=0.2)
+    zf = F.ZoomFocusLaw((8.0, 60.0), (0.5, 20.0))
+    cam = np.array([0.0, 0.0, 2.0])
+    foot = np.array([4.0, 0.0, 0.0])
+    ray = np.array([4.0, 0.0, -0.45]) / math.hypot(4.0, 0.45)  # her face 1.55 m up
+    zf.update(_track(0.5, 0.45, h=80.0), scene, 30.0, 0.004, cam, foot, True, 4.0, face_direction=ray)
+    lost = F.TrackSample(x=0.5 * W, y=0.45 * H, h=80.0, vx=0, vy=0, stamp=0.04, width=W, height=H, tracking=False)
+    out = zf.update(lost, scene, 30.0, 0.1, cam, np.array([2.5, 0.0, 0.0]), True, 4.0)
+    assert out.hfov_deg == 30.0
+    assert out.focus_target_m == pytest.approx(math.hypot(2.5, 0.45))
+    assert out.focus_m == pytest.approx(out.focus_target_m)  # 1.95 dioptres/s: 0.16 D in 0.1 s is enough
+    # no overhead either: nothing to focus on, the lens stays
+    assert zf.update(lost, scene, 30.0, 0.1, cam, None, True, 3.3).focus_m == 3.3

@@ -167,3 +167,23 @@ def test_a_handover_look_at_acts_at_its_frames_time_plus_latency_and_a_refusal_i
     ctl.cycle(0.3)
     refused = [e for e in ctl.pending_events if e[0] == "refused"]
     assert refused and refused[-1][2]["code"] == "estop"
+
+
+def test_the_focus_follows_the_overhead_while_the_watchdog_holds_for_want_of_a_track():
+    """Her camera track is lost (the robot holds: no fresh tracking track) while the overhead still
+    places her: the focus moves to her distance (face at the default height, no track has shown
+    it) instead of staying where it was."""
+    ctl = _controller()
+    cam = ctl.camera_T()[:3, 3]
+    her = cam[:2] + np.array([2.0, 1.5])  # 2.5 m away on the floor
+    for k in range(25):
+        ctl.schedule(schemas.Track2D(camera="cam1", frame_seq=k, sim_time=k / FPS, wall_time=0.0, x=0.5 * W,
+                                     y=0.45 * H, h=0.2 * H, theta=0.0, covariance=[0.0] * 16, likelihood=0.0,
+                                     status="lost", width=W, height=H), 0.0)
+        ctl.schedule(schemas.Track3D(frame_seq=k, sim_time=k / FPS, wall_time=0.0, x=float(her[0]), y=float(her[1]),
+                                     z=0.0, spread=[0.05] * 3, likelihood=1.0, status="tracking"), 0.0)
+        for t in _cycles(k):
+            ctl.cycle(t)
+    assert ctl.phase == "holding"
+    want = float(np.linalg.norm(np.array([her[0], her[1], 1.6]) - ctl.camera_T()[:3, 3]))
+    assert ctl.focus == pytest.approx(want, rel=0.01)

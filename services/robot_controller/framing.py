@@ -531,6 +531,8 @@ ZoomLimit = Literal["ok", "wide_limit", "tele_limit"]
 # the presenter's size as learnt from the overhead keeps this much of its old value per overhead
 # position: about ten positions' average (each is off by the overhead's centimetres)
 LEARN_KEEP = 0.9
+# her face above her floor point before a track has shown it: a standing adult's eyes
+FACE_HEIGHT_M = 1.6
 
 
 @dataclass(frozen=True)
@@ -568,8 +570,9 @@ class ZoomFocusLaw:
     range rate carries it only when the tracks do not cover its time. Without an overhead
     position (lost, or older than the controller keeps): D = f·h_m / h_px from h and her
     head-and-shoulders height h_m as learnt where the overhead's distances met the tracks, or the
-    told ``head_shoulder_m`` before any did. The focus servo moves towards it at its speed in
-    dioptres.
+    told ``head_shoulder_m`` before any did. Without a track of her in this camera (lost,
+    re-initializing): the overhead distance to her face at the height the tracks last put it. The
+    focus servo moves towards it at its speed in dioptres.
     """
 
     def __init__(self, hfov_range_deg: tuple[float, float] = (8.0, 60.0),
@@ -601,6 +604,7 @@ class ZoomFocusLaw:
         # tracks: D from h without the overhead then needs no told height (kept across scenes: it is hers)
         self._learned: float | None = None
         self._learned_stamp: float | None = None
+        self._face_height = FACE_HEIGHT_M  # learnt from the tracks' face rays
         self.reset()
 
     def reset(self) -> None:
@@ -656,7 +660,8 @@ class ZoomFocusLaw:
         """
         focus_now = focus_now_m if focus_now_m is not None else self.focus_range[1]
         if track is None or not track.tracking or track.h <= 0:
-            return ZoomFocusOutput(hfov_deg, 0.0, focus_now, 0.0)
+            return self._focus_without_track(hfov_deg, scene, dt, camera_world, presenter_world, focus_now,
+                                             now, presenter_stamp)
         now = track.stamp if now is None else now
         frame_hfov = hfov_deg if frame_hfov_deg is None else frame_hfov_deg
         tan_now = math.tan(math.radians(hfov_deg) / 2.0)
@@ -667,7 +672,10 @@ class ZoomFocusLaw:
         if presenter_world is not None and camera_world is not None:
             gap = np.asarray(presenter_world, float) - np.asarray(camera_world, float)
             if face_direction is not None and math.hypot(face_direction[0], face_direction[1]) > 0.2:
-                D = float(math.hypot(gap[0], gap[1]) / math.hypot(face_direction[0], face_direction[1]))
+                across = math.hypot(face_direction[0], face_direction[1])
+                D = float(math.hypot(gap[0], gap[1]) / across)
+                # her face's height above her floor point, for the frames without a track
+                self._face_height = float(-gap[2] + D * face_direction[2])
             else:
                 D = float(np.linalg.norm(gap))
             if D > 1e-3:
@@ -711,6 +719,23 @@ class ZoomFocusLaw:
         target = float(np.clip(target, *self.focus_range))
         focus = self._focus_step(min(max(focus_now, self.focus_range[0]), self.focus_range[1]), target, dt)
         return ZoomFocusOutput(hfov, zoom_rate, focus, ratio - 1.0, limit, target)
+
+    def _focus_without_track(self, hfov_deg: float, scene: SceneFraming, dt: float, camera_world, presenter_world,
+                             focus_now: float, now: float | None, presenter_stamp: float | None) -> ZoomFocusOutput:
+        """No track of her in this camera (lost, re-initializing): the zoom stays; the focus still
+        follows the overhead position, to her face at the height the tracks last put it (paper Sec.
+        III-F: focus from the overhead estimate), carried along its range rate."""
+        if scene.focus_mode != "auto" or presenter_world is None or camera_world is None:
+            return ZoomFocusOutput(hfov_deg, 0.0, focus_now, 0.0)
+        face = np.asarray(presenter_world, float) + np.array([0.0, 0.0, self._face_height])
+        D = float(np.linalg.norm(face - np.asarray(camera_world, float)))
+        if D <= 1e-3:
+            return ZoomFocusOutput(hfov_deg, 0.0, focus_now, 0.0)
+        since = 0.0 if presenter_stamp is None or now is None else \
+            min(max(now - presenter_stamp, 0.0), self.max_extrapolation_s)
+        target = float(np.clip(D * math.exp(-self.range.rate * since), *self.focus_range))
+        focus = self._focus_step(min(max(focus_now, self.focus_range[0]), self.focus_range[1]), target, dt)
+        return ZoomFocusOutput(hfov_deg, 0.0, focus, 0.0, focus_target_m=target)
 
     def _carry(self, D: float, now: float, presenter_stamp: float | None, s: float, lag: float) -> float:
         """The overhead distance ``D`` of ``presenter_stamp`` carried to ``now`` (class docstring)."""

@@ -578,7 +578,13 @@ class RobotController:
             flo, fhi = self.robot_cfg.camera.focus_range_m
             self.focus = float(np.clip(self.focus + 2.0 * focus * CYCLE_S, flo, fhi))
             return
-        if motion != "auto" or self.scene is None or out is None:
+        if self.scene is None or motion not in ("auto", "stop") or self.sup.mode != "auto":
+            return
+        if out is None:  # holding without a fresh track of her: the zoom stays, the focus follows the overhead
+            if motion == "stop" and self.recall is None:
+                self.focus = self.zf.update(None, self.scene, self.hfov, CYCLE_S, T_cam[:3, 3], presenter,
+                                            focus_now_m=self.focus, now=now, presenter_stamp=self.presenter_stamp
+                                            if presenter is not None else None).focus_m
             return
         cam0 = self._camera_at(self.track.stamp) if self.track else None
         face = None
