@@ -27,7 +27,7 @@ COLUMNS = {
     "closed_loop_ptz": ["scenario", "robot", "model", "driver", "evaluated_frames", "roi_hold_pct",
                         "framing_err_mean_norm", "height_within_10pct_pct", "max_joint_speed_ratio",
                         "max_joint_accel_ratio", "limit_violations", "keepout_violations"],
-    "closed_loop_approach": ["scenario", "robot", "evaluated_frames", "roi_hold_pct", "reaction_delay_ms",
+    "closed_loop_approach": ["scenario", "robot", "latency_mode", "evaluated_frames", "roi_hold_pct", "reaction_delay_ms",
                              "height_reachable_frames", "height_within_10pct_reachable_pct",
                              "height_unreachable_frames", "focus_err_within_5pct_pct", "face_blur_px_p95",
                              "false_losses", "visible_frames", "limit_violations", "keepout_violations"],
@@ -47,8 +47,8 @@ COLUMNS = {
 
 # the command that writes each result (default: the name with "-" for "_")
 COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml",
-            "closed_loop_approach": ("closed-loop --scenarios approach_straight gen_approach_100000.yaml "
-                                     "gen_approach_100001.yaml gen_approach_100002.yaml --frames 350 --realtime-s 0"),
+            "closed_loop_approach": ("closed-loop --scenarios approach_straight gen_approach_100000.yaml … "
+                                     "gen_approach_100005.yaml --frames 350 --realtime-s 0 --latency zero|measured"),
             "closed_loop_hold_angle": "closed-loop --scenarios approach_straight --hold-angle --frames 350 --realtime-s 0",
             "shot_recall": "shot_recall"}
 
