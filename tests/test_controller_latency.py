@@ -118,10 +118,38 @@ def test_zero_latency_acts_in_the_frames_own_interval_and_a_late_track_is_counte
         ctl.schedule(_track(k, 0.5 if k < 5 else 0.9), 0.0)
         moving += [t for t in _cycles(k) if np.max(np.abs(ctl.cycle(t).dq)) > 0]
     assert 5 / FPS <= moving[0] < 6 / FPS  # frame 5's own interval, as in the zero-latency lockstep
-    ctl.schedule(_track(3, 0.5), 0.01)  # due long before the cycles already run: late, used at the next
+    ctl.schedule(_track(7, 0.7), 0.01)  # due before the cycles already run: late, used at the next
     assert ctl.late_inputs == 1
     ctl.cycle(8 / FPS)
-    assert round(ctl.track.stamp * FPS) == 3
+    assert round(ctl.track.stamp * FPS) == 7 and ctl.track.x == pytest.approx(0.7 * W)
+
+
+def _track3d(k: int, x: float) -> schemas.Track3D:
+    return schemas.Track3D(frame_seq=k, sim_time=k / FPS, wall_time=0.0, x=x, y=2.0, z=0.0, spread=[0.05] * 3,
+                           likelihood=1.0, status="tracking")
+
+
+def test_a_track_released_after_a_newer_one_is_dropped_and_a_restarted_clock_is_taken():
+    """Frame 3's tracks had the longer latency and come due after frame 4's: the controller keeps
+    frame 4's (the latest), for the camera's track and the overhead position alike, and counts the
+    dropped ones; a track from a clock that went back by more than a second is a new clock's."""
+    ctl = _controller()
+    ctl.schedule(_track(3, 0.5), 0.10)
+    ctl.schedule(_track(4, 0.6), 0.01)
+    ctl.schedule(_track3d(3, 1.0), 0.10)
+    ctl.schedule(_track3d(4, 1.2), 0.01)
+    for k in range(3, 8):
+        for t in _cycles(k):
+            ctl.cycle(t)
+    assert round(ctl.track.stamp * FPS) == 4 and ctl.track.x == pytest.approx(0.6 * W)
+    assert ctl.presenter_stamp == pytest.approx(4 / FPS) and ctl.presenter[0] == pytest.approx(1.2)
+    assert ctl.older_inputs == 2
+    ctl.on_track(_track(4, 0.55))  # the same frame again is not older
+    assert ctl.track.x == pytest.approx(0.55 * W)
+    later = _track(60, 0.5)
+    ctl.on_track(later)
+    ctl.on_track(_track(2, 0.4))  # 2.32 s back: a restarted sim
+    assert round(ctl.track.stamp * FPS) == 2 and ctl.older_inputs == 2
 
 
 def test_a_handover_look_at_acts_at_its_frames_time_plus_latency_and_a_refusal_is_reported():
@@ -139,3 +167,23 @@ def test_a_handover_look_at_acts_at_its_frames_time_plus_latency_and_a_refusal_i
     ctl.cycle(0.3)
     refused = [e for e in ctl.pending_events if e[0] == "refused"]
     assert refused and refused[-1][2]["code"] == "estop"
+
+
+def test_the_focus_follows_the_overhead_while_the_watchdog_holds_for_want_of_a_track():
+    """Her camera track is lost (the robot holds: no fresh tracking track) while the overhead still
+    places her: the focus moves to her distance (face at the default height, no track has shown
+    it) instead of staying where it was."""
+    ctl = _controller()
+    cam = ctl.camera_T()[:3, 3]
+    her = cam[:2] + np.array([2.0, 1.5])  # 2.5 m away on the floor
+    for k in range(25):
+        ctl.schedule(schemas.Track2D(camera="cam1", frame_seq=k, sim_time=k / FPS, wall_time=0.0, x=0.5 * W,
+                                     y=0.45 * H, h=0.2 * H, theta=0.0, covariance=[0.0] * 16, likelihood=0.0,
+                                     status="lost", width=W, height=H), 0.0)
+        ctl.schedule(schemas.Track3D(frame_seq=k, sim_time=k / FPS, wall_time=0.0, x=float(her[0]), y=float(her[1]),
+                                     z=0.0, spread=[0.05] * 3, likelihood=1.0, status="tracking"), 0.0)
+        for t in _cycles(k):
+            ctl.cycle(t)
+    assert ctl.phase == "holding"
+    want = float(np.linalg.norm(np.array([her[0], her[1], 1.6]) - ctl.camera_T()[:3, 3]))
+    assert ctl.focus == pytest.approx(want, rel=0.01)

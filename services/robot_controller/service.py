@@ -242,6 +242,7 @@ class RobotController:
         self.inflight = latency.InFlight()
         self.last_cycle_t = -math.inf
         self.late_inputs = 0  # tracks due before a cycle already computed: applied at the next cycle
+        self.older_inputs = 0  # tracks older than the one held when they came: dropped
 
     # -- inputs ---------------------------------------------------------------
     def on_robot_state(self, s: schemas.RobotState) -> None:
@@ -261,12 +262,23 @@ class RobotController:
             self.z_ref = float((self.base_T @ K.fk(self.m, self.traj.q)["flange"])[2, 3])
             self.initialized = True
 
+    @staticmethod
+    def _older(stamp: float, held: float) -> bool:
+        """A track older than the one held (released after it: its latency was the longer one) is
+        dropped — keep the latest; a jump back by more than CLOCK_RESTART_S is a new clock."""
+        return held - CLOCK_RESTART_S <= stamp < held
+
     def on_track(self, t: schemas.Track2D) -> None:
+        if self.track is not None and self._older(t.sim_time, self.track.stamp):
+            self.older_inputs += 1
+            return
         self.sup.on_track(t.sim_time, t.status == "tracking")
         self.track = framing.TrackSample.from_msg(t)
 
     def on_track3d(self, t: schemas.Track3D) -> None:
-        if t.status == "tracking":
+        if self._older(t.sim_time, self.presenter_stamp):
+            self.older_inputs += 1
+        elif t.status == "tracking":
             self.presenter = np.array([t.x, t.y, t.z])
             self.presenter_stamp = t.sim_time
 
@@ -619,11 +631,15 @@ class RobotController:
             flo, fhi = self.robot_cfg.camera.focus_range_m
             self.focus = float(np.clip(self.focus + 2.0 * focus * CYCLE_S, flo, fhi))
             return
-        if motion != "auto" or self.scene is None or out is None:
+        if self.scene is None or motion not in ("auto", "stop") or self.sup.mode != "auto":
             return
-        if follow is not None:  # following the overhead estimate: the zoom holds, the focus follows her
-            self.focus = self.zf.focus_only(self.scene, CYCLE_S, T_cam[:3, 3], presenter, self.focus, now=now,
-                                            presenter_stamp=self.presenter_stamp)
+        if out is None or follow is not None:
+            # no track of her to zoom on (holding without one, or following the overhead estimate):
+            # the zoom stays, the focus follows the overhead
+            if (motion == "stop" or follow is not None) and self.recall is None:
+                self.focus = self.zf.update(None, self.scene, self.hfov, CYCLE_S, T_cam[:3, 3], presenter,
+                                            focus_now_m=self.focus, now=now, presenter_stamp=self.presenter_stamp
+                                            if presenter is not None else None).focus_m
             return
         tr, cam0 = self.track, (self._camera_at(self.track.stamp) if self.track else None)
         face = None
@@ -770,6 +786,7 @@ class ControllerService:
         self.ctl.schedule(t, self._latency_of(t.wall_time, "track_latency_ms" if isinstance(t, schemas.Track2D)
                                               else "track3d_latency_ms"))
         self.svc.gauges["tracks_late"] = float(self.ctl.late_inputs)
+        self.svc.gauges["tracks_older"] = float(self.ctl.older_inputs)
 
     def _on_track3d(self, t: schemas.Track3D, _key: str) -> None:
         with self.lock:
