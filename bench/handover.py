@@ -7,7 +7,18 @@ processes of ``studio up`` (bench/harness.py), on ``partial_occlusion``, ``leave
 ``distractor_crossing`` and ``startup_random``: a scenario written by the bench in which the
 presenter stands at the set centre and both robots start from random joint poses (seeded:
 each joint uniform within ±``RANDOM_SPREAD_DEG`` of home, clipped to the joint limits; random
-zoom 20–50°), commanded only over Zenoh (``mode: external``). The trackers, the controllers, the
+zoom 20–50°), commanded only over Zenoh (``mode: external``). ``startup_parked`` (not in the
+default set): the parked-pose family, one run per seed (``--seeds``; robot_sim.generate's tuning
+and reporting sets, disjoint): both robots parked turned away from the set (joint 1
+``PARKED_J1_DEG`` from home, either side, clipped to its limits; the other joints within
+±``PARKED_SPREAD_DEG`` of home; every link point above the floor), many with the camera outside
+the controller's workspace box, the presenter standing at a seeded mark; the rows add the seed,
+the start pose, whether it was outside the box, the recovery's events, and the joint-limit and
+keep-out violations of the measured joints (every 4 ms tick) during the recovery and over the run
+(keep-out: a link point within the controller's ``keepout_radius_m`` of the true presenter).
+Output of that family: ``bench/results/handover_parked.json`` (per-camera rows and a summary row
+per robot and overall: start-up p50/p95 with counts, a run that never settled counted as above
+any bar). The trackers, the controllers, the
 overhead tracker and the handover are all lockstep consumers (the last two with ``lockstep: true``):
 the sim's clock waits for every estimate and command of a frame, so a run repeats. The handover
 has the scenario's set survey (``set_pieces``, bench.harness.scenario_survey), the trackers the
@@ -71,11 +82,24 @@ EARLY_FRAMES = 25  # a loss declared up to 1 s before the truth onset counts as 
 RANDOM_SPREAD_DEG = (50.0, 20.0, 20.0, 45.0, 30.0, 45.0)
 # (scenario, default frames, quick frames): spans that hold the scenario's loss and return events
 SCENARIOS = (("partial_occlusion", 275, 175), ("leave_and_return", 475, 150),
-             ("distractor_crossing", 475, 125), ("startup_random", 175, 100))
+             ("distractor_crossing", 475, 125), ("startup_random", 175, 100), ("startup_parked", 225, 150))
+DEFAULT_SCENARIOS = ("partial_occlusion", "leave_and_return", "distractor_crossing", "startup_random")
+STARTUP_SCENARIOS = ("startup_random", "startup_parked")
+# the parked-pose family: joint 1 this far from home (either side), the other joints within this of home
+PARKED_J1_DEG = (120.0, 180.0)
+PARKED_SPREAD_DEG = (0.0, 30.0, 30.0, 45.0, 30.0, 45.0)
+PARKED_FLOOR_M = 0.05  # every link point at least this high (a pose a robot can stand in)
+PARKED_BAR_S = 5.0
+NEVER_S = 1e6  # a start-up percentile this large or more is one of the runs that never settled: null
 # the overhead tracker and the handover as lockstep consumers too: the sim's clock waits for their
 # estimates and commands, so a run repeats (without, the timing of the handover's commands
 # against the frames varied between runs: 3 and 4 false losses from the same code)
 LOCKSTEP_ALL = {"overhead": {"lockstep": True}, "handover": {"lockstep": True}}
+PARKED_COLUMNS = ["seed", "camera", "j1_deg", "outside_box", "recovery", "recovery_end_s", "startup_s",
+                  "recovery_limit_violations", "recovery_keepout_violations", "min_keepout_m"]
+PARKED_SUMMARY_COLUMNS = ["robot", "poses", "seed_sets", "outside_box", "recoveries", "startup_p50_s", "startup_p95_s",
+                          "startup_max_s", "within_bar", "startup_failures", "recovery_limit_violations",
+                          "recovery_keepout_violations", "limit_violations", "keepout_violations"]
 COLUMNS = ["scenario", "camera", "frames", "loss_delay_frames", "false_loss_per_1000",
            "false_loss_on_target_per_1000", "reacquire_s", "wrong_target_locks", "startup_s"]
 
@@ -108,6 +132,128 @@ def random_pose_scenario(path: Path, seed: int) -> Path:
           "robots": robots}
     path.write_text(yaml.safe_dump(sc, sort_keys=False))
     return path
+
+
+def parked_pose(m, base_T: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A pose a robot can be parked in, turned away from the set: joint 1 ``PARKED_J1_DEG`` from
+    home on a random side (clipped to its limits), the others within ``PARKED_SPREAD_DEG`` of home,
+    every link point above the floor (redrawn until so)."""
+    from services.robot_controller.safety import link_points
+
+    spread = np.radians(PARKED_SPREAD_DEG)
+    for _ in range(1000):
+        q = np.clip(m.home_q + rng.uniform(-spread, spread), m.lower, m.upper)
+        q[0] = np.clip(m.home_q[0] + rng.choice([-1.0, 1.0]) * np.radians(rng.uniform(*PARKED_J1_DEG)),
+                       m.lower[0], m.upper[0])
+        if link_points(m, q[None], base_T)[..., 2].min() >= PARKED_FLOOR_M:
+            return q
+    raise RuntimeError("no parked pose above the floor in 1000 draws")
+
+
+def parked_pose_scenario(path: Path, seed: int) -> Path:
+    """One run of the parked-pose family: both robots parked turned away (:func:`parked_pose`),
+    random zooms 20–50°, the presenter standing at a seeded mark on the set. She only stands
+    (``startup_random``'s gesture at 4 s hides a fifth of her head and shoulders from a camera
+    in front of her, which would score the script rather than the start-up)."""
+    from middleware.config import load_studio
+    from robot_models import kinematics as K
+    from robot_sim.generate import seed_set
+
+    rng = np.random.default_rng([seed, 25])
+    robots = {}
+    for r in load_studio().robots:
+        m = K.model(r.model).narrowed(r.limits_deg, r.max_speed_dps)
+        q = parked_pose(m, K.base_transform(r.base.xyz, r.base.yaw_deg), rng)
+        lo, hi = r.camera.hfov_range_deg
+        robots[r.id] = {"mode": "external", "q_deg": [round(float(v), 2) for v in np.degrees(q)],
+                        "hfov_deg": round(float(np.clip(rng.uniform(20.0, 50.0), lo, hi)), 1)}
+    x, y = float(rng.uniform(-1.0, 1.0)), float(rng.uniform(0.0, 1.2))
+    sc = {"name": "startup_parked", "duration_s": 30, "set": "greenwall", "seed": int(seed % (2**31)),
+          "description": f"start-up from parked poses, seed {seed} ({seed_set(seed)} set; written by bench/handover.py)",
+          "presenter": {"start": [round(x, 2), round(y, 2)], "start_yaw_deg": -90, "script": [
+              {"action": "stand", "duration_s": 30.0}]},
+          "robots": robots}
+    path.write_text(yaml.safe_dump(sc, sort_keys=False))
+    return path
+
+
+def parked_columns(run: StudioRun, robot: str, q0_deg: list[float]) -> dict[str, Any]:
+    """The start pose, its workspace clearance, the recovery's events and the violations of the
+    measured joints (joint limits; keep-out against the true presenter) during the recovery and
+    over the whole run."""
+    from robot_models import kinematics as K
+    from services.robot_controller.service import ControllerParams
+    from services.robot_controller.safety import MotionGuard
+
+    r = run.studio.robot(robot)
+    m = K.model(r.model).narrowed(r.limits_deg, r.max_speed_dps)
+    svc = next((s for s in run.studio.services if s.name == f"controller_{robot}"), None)
+    radius = ControllerParams(robot=robot, **{k: v for k, v in (svc.params if svc else {}).items()
+                                              if k == "keepout_radius_m"}).keepout_radius_m
+    guard = MotionGuard(m, K.base_transform(r.base.xyz, r.base.yaw_deg), keepout_radius_m=radius, margin_m=0.0)
+    truth = sorted((p.msg.sim_time, p.msg.x, p.msg.y) for p in run.truth_presenter)
+    states = [s.msg for s in run.robot_state.get(robot, [])]
+    q0 = np.radians(q0_deg)
+    ko0, ws0 = guard.check(q0, np.array(truth[0][1:]) if truth else None)
+    rec = [e for e in run.events_of("recovery", f"controller_{robot}") if e.sim_time is not None]
+    start = next((e.sim_time for e in rec if e.data.get("phase") == "start"), None)
+    end = next((e.sim_time for e in rec if e.data.get("phase") != "start"), None)
+    ended = next((str(e.data.get("phase")) for e in rec if e.data.get("phase") != "start"), None)
+    tt = np.array([t for t, _, _ in truth]) if truth else np.zeros(0)
+    lim_all = lim_rec = ko_all = ko_rec = 0
+    min_ko = min_ko_rec = np.inf
+    for s in states:
+        q = np.asarray(s.q, float)
+        during = start is not None and start <= s.sim_time <= (end if end is not None else np.inf)
+        bad_lim = not m.within_limits(q, tol=1e-6)
+        xy = None
+        if tt.size:
+            k = int(np.clip(np.searchsorted(tt, s.sim_time), 0, tt.size - 1))
+            xy = np.array(truth[k][1:])
+        ko = guard.check(q, xy)[0] if xy is not None else np.inf
+        lim_all += bad_lim
+        ko_all += ko < 0
+        min_ko = min(min_ko, ko)
+        if during:
+            lim_rec += bad_lim
+            ko_rec += ko < 0
+            min_ko_rec = min(min_ko_rec, ko)
+    fin = lambda v: None if not np.isfinite(v) else round(float(v), 3)  # noqa: E731
+    return {"j1_deg": round(float(q0_deg[0]), 1), "start_workspace_m": round(ws0, 3), "outside_box": bool(ws0 < 0),
+            "start_keepout_m": fin(ko0), "recovery": start is not None, "recovery_start_s": start,
+            "recovery_end_s": end, "recovery_end": ended, "states": len(states),
+            "recovery_limit_violations": lim_rec, "recovery_keepout_violations": ko_rec,
+            "recovery_min_keepout_m": fin(min_ko_rec), "limit_violations": lim_all, "keepout_violations": ko_all,
+            "min_keepout_m": fin(min_ko)}
+
+
+def parked_summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per robot and over both: start-up p50/p95 (a run that never settled counts as infinitely
+    slow), how many within the bar, how many started outside the box, the violations."""
+    out = []
+    for robot in sorted({r["robot"] for r in rows}) + ["all"]:
+        rs = [r for r in rows if robot in ("all", r["robot"])]
+        t = np.array([np.inf if r["startup_s"] is None else r["startup_s"] for r in rs], float)
+        pct = lambda q: _percentile_or_none(t, q)  # noqa: E731
+        out.append({"scenario": "startup_parked_summary", "camera": "all", "robot": robot, "poses": len(rs),
+                    "seed_sets": ",".join(sorted({r["seed_set"] for r in rs})),
+                    "outside_box": sum(r["outside_box"] for r in rs), "recoveries": sum(r["recovery"] for r in rs),
+                    "startup_s": pct(50), "startup_p50_s": pct(50), "startup_p95_s": pct(95),
+                    "startup_max_s": None if not np.isfinite(t.max()) else float(t.max()),
+                    "within_bar": int((t <= PARKED_BAR_S).sum()), "bar_s": PARKED_BAR_S,
+                    "startup_failures": int((~np.isfinite(t)).sum()),
+                    "recovery_limit_violations": sum(r["recovery_limit_violations"] for r in rs),
+                    "recovery_keepout_violations": sum(r["recovery_keepout_violations"] for r in rs),
+                    "limit_violations": sum(r["limit_violations"] for r in rs),
+                    "keepout_violations": sum(r["keepout_violations"] for r in rs)})
+    return out
+
+
+def _percentile_or_none(t: np.ndarray, q: float) -> float | None:
+    """The ``q``th percentile of start-up times where a run that never settled (inf) ranks above
+    every other; None when the percentile falls on such a run."""
+    v = float(np.percentile(np.where(np.isfinite(t), t, 2.0 * NEVER_S), q))
+    return None if v >= NEVER_S else v
 
 
 def startup_ok(s, roi, target) -> np.ndarray:
@@ -201,7 +347,7 @@ def camera_rows(run: StudioRun, scenario: str) -> list[dict[str, Any]]:
                "wrong_target_locks": locks,
                "tracking_pct": float(100 * tracking.mean()) if n else None,
                "startup_s": None}
-        if scenario == "startup_random":
+        if scenario in STARTUP_SCENARIOS:
             roi, target = CENTRE, TARGET
             for r in run.active_scene:
                 cs = r.msg.cameras.get(camera)
@@ -220,8 +366,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="studio bench handover", description=__doc__.split("\n\n")[0])
     add_exact_flag(ap)
     ap.add_argument("--quick", action="store_true", help="shorter spans of every scenario")
-    ap.add_argument("--scenarios", nargs="+", default=[s for s, _, _ in SCENARIOS])
+    ap.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS),
+                    help=f"of {', '.join(s for s, _, _ in SCENARIOS)} (default: all but startup_parked)")
     ap.add_argument("--seed", type=int, default=3, help="seed of the random start-up poses")
+    ap.add_argument("--seeds", type=seed_list, default=seed_list("100000-100019"),
+                    help="startup_parked: one run per seed, e.g. 0-4 (tuning set) or 100000-100019 "
+                         "(reporting set, the default); robot_sim.generate's sets")
     ap.add_argument("--out", type=Path, default=common.RESULTS)
     ap.add_argument("--wall-budget-s", type=float, default=900.0, help="per scenario run")
     ap.add_argument("--dump", type=Path, default=None, help="also pickle each run's recording here (diagnosis)")
@@ -237,42 +387,89 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         ap.error(str(exc))
     spans = {s: (args.frames or (q if args.quick else d)) for s, d, q in SCENARIOS}
-    total = sum(spans[s] for s in args.scenarios if s in spans)
+    runs_of = {s: (len(args.seeds) if s == "startup_parked" else 1) for s in spans}
+    total = sum(spans[s] * runs_of[s] for s in args.scenarios if s in spans)
     print(f"handover: {len(args.scenarios)} scenario(s), {total} lockstep frames; about "
           f"{total * FRAME_WALL_S / 60:.0f} min on the 2-core box (+ ~20 s start-up per scenario)",
           file=sys.stderr, flush=True)
-    rows, info, renderer = [], {}, None
+    for scenario in args.scenarios:
+        if scenario not in spans:
+            ap.error(f"unknown scenario {scenario!r}; known: {', '.join(spans)}")
+    rows, parked, info, renderer = [], [], {}, None
     with tempfile.TemporaryDirectory(prefix="bench-handover-") as tmpd:
         tmp = Path(tmpd)
         rd = centre_rundown(tmp / "rundown.yaml")
         for scenario in args.scenarios:
-            if scenario not in spans:
-                ap.error(f"unknown scenario {scenario!r}; known: {', '.join(spans)}")
-            path = str(random_pose_scenario(tmp / "startup_random.yaml", args.seed)) \
-                if scenario == "startup_random" else scenario
-            print(f"handover: {scenario}, {spans[scenario]} frames (lockstep)", file=sys.stderr, flush=True)
-            run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=spans[scenario],
-                            params=merge_params(merge_params(loop_params(path, rd), LOCKSTEP_ALL), overrides),
-                            log_path=tmp / f"{scenario}.log", perturb=perturb_of(args),
-                            **_frame_dump(args, scenario))
-            run_studio(run, args.wall_budget_s, scenario)
-            if args.dump:
-                from bench.closed_loop import dump_recording
+            for seed in (args.seeds if scenario == "startup_parked" else [None]):
+                name = scenario if seed is None else f"{scenario}_{seed}"
+                if scenario == "startup_random":
+                    path = str(random_pose_scenario(tmp / "startup_random.yaml", args.seed))
+                elif scenario == "startup_parked":
+                    path = str(parked_pose_scenario(tmp / f"{name}.yaml", seed))
+                else:
+                    path = scenario
+                print(f"handover: {name}, {spans[scenario]} frames (lockstep)", file=sys.stderr, flush=True)
+                run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=spans[scenario],
+                                params=merge_params(merge_params(loop_params(path, rd), LOCKSTEP_ALL), overrides),
+                                log_path=tmp / f"{name}.log", perturb=perturb_of(args),
+                                robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
+                run_studio(run, args.wall_budget_s, name)
+                if args.dump:
+                    from bench.closed_loop import dump_recording
 
-                dump_recording(run, args.dump / f"handover_{scenario}.pkl")
-            rows += camera_rows(run, scenario)
-            info[scenario] = {"wall_s": round(run.wall_s, 1), "frames": run.frames_seen,
+                    dump_recording(run, args.dump / f"handover_{name}.pkl")
+                if seed is None:
+                    rows += camera_rows(run, scenario)
+                else:
+                    parked += parked_rows(run, seed, path)
+                info[name] = {"wall_s": round(run.wall_s, 1), "frames": run.frames_seen,
                               "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()},
                               "events": _event_counts(run)}
-            renderer = renderer or _renderer(run)
-            run.cleanup()
-    path = common.write("handover", rows, {"quick": args.quick, "perturbed": not args.exact, "spans_frames": spans, "seed": args.seed,
-                                           "roi": CENTRE, "target_height": TARGET, "params": overrides,
-                                           "runs": info},
-                        renderer, out_dir=args.out)
-    print(common.table(rows, COLUMNS))
-    print(f"\nwritten {path}")
+                renderer = renderer or _renderer(run)
+                run.cleanup()
+    options = {"quick": args.quick, "perturbed": not args.exact, "spans_frames": spans, "seed": args.seed,
+               "roi": CENTRE, "target_height": TARGET, "params": overrides, "runs": info}
+    if rows:
+        path = common.write("handover", rows, options, renderer, out_dir=args.out)
+        print(common.table(rows, COLUMNS))
+        print(f"\nwritten {path}")
+    if parked:
+        summary = parked_summary(parked)
+        path = common.write("handover_parked", parked + summary,
+                            {**options, "seeds": args.seeds, "j1_from_home_deg": list(PARKED_J1_DEG),
+                             "spread_deg": list(PARKED_SPREAD_DEG)}, renderer, out_dir=args.out)
+        print(common.table(parked, PARKED_COLUMNS))
+        print()
+        print(common.table(summary, PARKED_SUMMARY_COLUMNS))
+        print(f"\nwritten {path}")
     return 0
+
+
+def seed_list(text: str) -> list[int]:
+    """``"0-4"`` → [0, 1, 2, 3, 4]; ``"3,7,100000-100002"`` → [3, 7, 100000, 100001, 100002]."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, sep, hi = part.strip().partition("-")
+            out += list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds: integers and ranges like 0-4, not {text!r}") from None
+    if not out:
+        raise argparse.ArgumentTypeError("--seeds: no seed given")
+    return out
+
+
+def parked_rows(run: StudioRun, seed: int, scenario_path: str) -> list[dict[str, Any]]:
+    """The per-camera rows of one parked-pose run with its start pose and recovery columns."""
+    from robot_sim.generate import seed_set
+
+    sc = yaml.safe_load(Path(scenario_path).read_text())
+    rows = []
+    for row in camera_rows(run, "startup_parked"):
+        rows.append({**row, "seed": seed, "seed_set": seed_set(seed), "presenter_start": sc["presenter"]["start"],
+                     "q0_deg": sc["robots"][row["robot"]]["q_deg"],
+                     **parked_columns(run, row["robot"], sc["robots"][row["robot"]]["q_deg"])})
+    return rows
 
 
 def parse_params(items: list[str]) -> dict[str, dict[str, Any]]:

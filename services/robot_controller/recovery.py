@@ -1,5 +1,6 @@
 """Recovery of a robot parked outside its safe envelope: a slow joint-space move back into the
-workspace box (and out of the keep-out zone), planned before any look-at from there.
+workspace box (and out of the keep-out zone), planned before any look-at from there; and the
+look move, the same planned joint-space path on to a pose that already looks at the target.
 
 A robot can be parked anywhere within its joint limits: turned away from the set, folded, with its
 camera outside the controller's workspace box. A look-at from there is a pose the motion guard
@@ -10,7 +11,9 @@ the base's +x), which this module plans and checks; the controller executes it (
 Plan (pure: no clock, no I/O):
 
 - target: the home pose, each joint taken by its nearest equivalent within the limits (a joint
-  with more than a full turn of travel reaches the same camera pose a turn away);
+  with more than a full turn of travel reaches the same camera pose a turn away); or a given
+  ``target`` (the controller's look pose: the camera already on the look-at target, inside the
+  box and clear of the keep-out), so the look-at after the recovery has nothing left to turn;
 - candidate paths, piecewise linear in joint space: straight to the target; the arm's other joints
   first, then joint 1 (fold, then swing); joint 1 first, then the others; shoulder and elbow, then
   the wrist, then joint 1 (and the wrist first); through the upright arm (shoulder and elbow at
@@ -25,7 +28,11 @@ Plan (pure: no clock, no I/O):
 - of the valid candidates the fastest one is taken (ties: the larger smallest keep-out clearance);
 - timing: every segment at the recovery speed, per joint ``speed_fraction`` × the controller's
   speed cap (the e-stop cap: safety.estop_speed_cap), all joints in sync along the straight
-  segment (the slowest joint sets the segment's duration).
+  segment (the slowest joint sets the segment's duration); with ``look_speed`` the path is split
+  at its first sample inside the box by ``margin_m`` (``inside_index``): the recovery proper
+  (outside the box) stays at the recovery speed, the rest (inside the box, where every motion may
+  use the controller's speed cap) runs at ``look_speed``, without a stop in between. A start
+  already inside the box is all look move (``reason`` "").
 
 No candidate valid: :class:`RecoveryError` (the controller refuses with the code of why the robot
 needed recovering).
@@ -54,10 +61,14 @@ class RecoveryPlan:
     waypoints: np.ndarray  # (K, dof): the start, then each corner of the path, the target last
     durations: np.ndarray  # (K-1,) seconds per segment at ``speed``
     speed: np.ndarray  # (dof,) rad/s: the recovery speed per joint (the cap of every segment)
-    reason: str  # "outside_workspace" | "keepout": why the robot needed recovering
+    reason: str  # "outside_workspace" | "keepout": why the robot needed recovering ("" it did not)
     path: str  # which candidate (``_candidates``): "direct", "fold_then_swing", …
     min_keepout_m: float  # smallest keep-out clearance along the path (inf without a presenter)
     end_workspace_m: float  # workspace clearance at the target
+    # the waypoint at which the path is back inside the box (the recovery proper ends there; the
+    # segments after it run at the look speed)
+    inside_index: int = -1
+    segment_speed: np.ndarray | None = None  # (K-1, dof) rad/s per segment; None: ``speed`` for all
 
     @property
     def target(self) -> np.ndarray:
@@ -66,6 +77,15 @@ class RecoveryPlan:
     @property
     def duration_s(self) -> float:
         return float(self.durations.sum())
+
+    @property
+    def inside_s(self) -> float:
+        """Time from the start until the path is back inside the box (the slow part)."""
+        return float(self.durations[:self.inside_index % len(self.waypoints)].sum())
+
+    def speed_of(self, segment: int) -> np.ndarray:
+        """Per-joint speed cap of segment ``segment`` (0-based: from waypoint k to k+1)."""
+        return self.speed if self.segment_speed is None else self.segment_speed[segment]
 
     def samples(self, step_rad: float = math.radians(1.0)) -> tuple[np.ndarray, np.ndarray]:
         """(times (N,), joints (N, dof)) along the path, at most ``step_rad`` apart on every joint."""
@@ -141,22 +161,37 @@ def _dense(corners: list[np.ndarray], step_rad: float) -> tuple[np.ndarray, np.n
     return np.asarray(qs), np.asarray(seg)
 
 
-def _timed(corners: list[np.ndarray], speed: np.ndarray) -> np.ndarray:
-    return np.array([float(np.max(np.abs(b - a) / speed)) for a, b in zip(corners[:-1], corners[1:])])
+def _timed(corners: list[np.ndarray], speeds: np.ndarray) -> np.ndarray:
+    return np.array([float(np.max(np.abs(b - a) / v)) for a, b, v in zip(corners[:-1], corners[1:], speeds)])
+
+
+def _speed_arg(v, dof: int, name: str) -> np.ndarray:
+    v = np.asarray(v, float)
+    if v.shape != (dof,) or np.any(v <= 0):
+        raise RecoveryError(f"recovery: {name} needs {dof} positive values, got {v}")
+    return v
 
 
 def plan_recovery(guard: MotionGuard, q0: np.ndarray, presenter_xy: np.ndarray | None, speed: np.ndarray, *,
-                  stop: Stop = "inside", margin_m: float = 0.1, step_rad: float = math.radians(1.0)) -> RecoveryPlan:
-    """The recovery from ``q0`` (module docstring); raises :class:`RecoveryError` when none is valid."""
+                  stop: Stop = "inside", margin_m: float = 0.1, step_rad: float = math.radians(1.0),
+                  target: np.ndarray | None = None, look_speed: np.ndarray | None = None) -> RecoveryPlan:
+    """The recovery from ``q0`` (module docstring); raises :class:`RecoveryError` when none is valid.
+    ``target`` replaces the home pose (``stop="home"`` then goes all the way to it); ``look_speed``
+    times the part of the path inside the box."""
     m = guard.m
     q0 = np.asarray(q0, float)
-    speed = np.asarray(speed, float)
     if q0.shape != (m.dof,) or not m.within_limits(q0, tol=1e-6):
         raise RecoveryError(f"recovery: start {np.degrees(q0).round(1).tolist()} deg is not within the joint limits")
-    if speed.shape != (m.dof,) or np.any(speed <= 0):
-        raise RecoveryError(f"recovery: speed needs {m.dof} positive values, got {speed}")
-    reason = needs_recovery(guard, q0, presenter_xy) or "outside_workspace"
-    target = home_equivalent(m.lower, m.upper, m.home_q, q0)
+    speed = _speed_arg(speed, m.dof, "speed")
+    fast = speed if look_speed is None else _speed_arg(look_speed, m.dof, "look_speed")
+    reason = needs_recovery(guard, q0, presenter_xy) or ("" if target is not None else "outside_workspace")
+    if target is None:
+        target = home_equivalent(m.lower, m.upper, m.home_q, q0)
+    else:
+        target = np.asarray(target, float)
+        if target.shape != (m.dof,) or not m.within_limits(target, tol=1e-6):
+            raise RecoveryError(f"recovery: target {np.degrees(target).round(1).tolist()} deg is not within the "
+                                f"joint limits")
     ko0, ws0 = guard.check(q0, presenter_xy)
     best: RecoveryPlan | None = None
     tried = []
@@ -167,19 +202,29 @@ def plan_recovery(guard: MotionGuard, q0: np.ndarray, presenter_xy: np.ndarray |
         bad_ko = (ko < 0) & (ko < ko0 - 1e-9)
         bad_ws = ws < min(ws0, 0.0) - 1e-9
         end = len(Q) - 1
+        inside = np.flatnonzero((ws >= margin_m) & (ko >= 0))
+        first_in = int(inside[0]) if inside.size else end
         if stop == "inside":
-            inside = np.flatnonzero((ws >= margin_m) & (ko >= 0))
-            if inside.size:
-                end = int(inside[0])
+            end = first_in
         if np.any(bad_ko[:end + 1]) or np.any(bad_ws[:end + 1]) or ws[end] < margin_m or ko[end] < 0:
             tried.append(f"{name}: " + ("keep-out" if np.any(bad_ko[:end + 1]) else "workspace"))
             continue
-        kept = [c for c in corners[:int(seg[end])]] + [Q[end]]
-        kept = [kept[0]] + [c for prev, c in zip(kept[:-1], kept[1:]) if np.max(np.abs(c - prev)) > 1e-12]
-        if len(kept) < 2:
-            kept = [q0, q0]
-        plan = RecoveryPlan(np.asarray(kept), _timed(kept, speed), speed.copy(), reason, name,
-                            float(np.min(ko[:end + 1])), float(ws[end]))
+        # corners up to the first sample inside the box, that sample, then the corners after it
+        kept = [c for c in corners[:int(seg[first_in])]] + [Q[first_in]]
+        n_in = len(kept) - 1
+        if end > first_in:
+            kept += [c for c in corners[int(seg[first_in]):int(seg[end])]] + [Q[end]]
+        pts, idx = [kept[0]], 0
+        for i, c in enumerate(kept[1:], start=1):
+            if np.max(np.abs(c - pts[-1])) > 1e-12:
+                pts.append(c)
+            if i == n_in:
+                idx = len(pts) - 1
+        if len(pts) < 2:
+            pts, idx = [q0, q0], 1
+        speeds = np.array([speed if k < idx else fast for k in range(len(pts) - 1)])
+        plan = RecoveryPlan(np.asarray(pts), _timed(pts, speeds), speed.copy(), reason, name,
+                            float(np.min(ko[:end + 1])), float(ws[end]), idx, speeds)
         if best is None or (plan.duration_s, -plan.min_keepout_m) < (best.duration_s, -best.min_keepout_m):
             best = plan
     if best is None:

@@ -47,7 +47,16 @@ motion guard. A ``look_at`` then starts with a recovery move in joint space (rec
 (``recovery_speed_fraction`` × the e-stop speed cap per joint), its path checked against the
 keep-out and the box before it starts and filtered by the keep-out guard every cycle, reported as
 Events of kind ``recovery`` (``data``: code, phase start | done | timed_out | cancelled, path,
-planned duration, from / to in degrees); the look-at follows once it is done. A refused command's
+planned duration, from / to in degrees); the look-at follows once it is done.
+
+Look move. Where it can, the controller plans that recovery to end at the look pose itself (the
+camera on the target, solved by inverse kinematics, inside the box and clear of the keep-out):
+the path is slow only while it is outside the box (the recovery, ``done`` once it is back
+inside) and runs on, without a stop, at ``look_move_speed_fraction`` × the e-stop speed cap to
+the look pose, so the look-at after it has (almost) nothing left to turn. A look-at from inside
+the box that would turn the camera more than ``look_move_deg`` is the same planned joint-space
+move (a robot parked turned away from the set), instead of a pan at the balance speed. A path
+that cannot be planned falls back to the recovery into the box and the pan. A refused command's
 Event carries ``data["code"]`` (safety.SafetyError.code), so the handover can tell a robot that is
 recovering from one that cannot do it.
 
@@ -81,6 +90,7 @@ from middleware import keys, schemas
 from middleware.config import Robot, StudioConfig, resolve_path, validate
 from middleware.service import Service, ServiceConfig, run_main
 from robot_models import kinematics as K
+from services.handover.projection import NECK_FRACTION
 
 from . import framing, freed, latency, recovery, safety, trajectory
 from .drivers import DriverError, make_driver
@@ -121,6 +131,12 @@ class ClockRate:
 RECOVERY_DECEL = 0.25
 
 
+def _collinear(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two joint-space steps along the same straight line (same direction)."""
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    return na > 1e-12 and nb > 1e-12 and float(a @ b) / (na * nb) > 1.0 - 1e-9
+
+
 class ControllerParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     robot: str
@@ -151,6 +167,13 @@ class ControllerParams(BaseModel):
     recovery_speed_fraction: float = Field(0.5, gt=0, le=1)
     recovery_stop: Literal["inside", "home"] = "inside"
     recovery_margin_m: float = Field(0.1, ge=0, le=2)
+    # look move (module docstring): a look-at turning the camera more than look_move_deg (and one
+    # from outside the box) is a planned joint-space move to the look pose; its part inside the box
+    # at look_move_speed_fraction × the e-stop speed cap; 180: only from outside the box; look_move
+    # false: never (a recovery into the box, then the look-at's pan)
+    look_move: bool = True
+    look_move_deg: float = Field(45.0, ge=0, le=180)
+    look_move_speed_fraction: float = Field(1.0, gt=0, le=1)
 
 
 @dataclass
@@ -159,12 +182,14 @@ class Recovery:
     deadline: float
     look_target: np.ndarray | None  # the look-at that follows it
     index: int = 1  # the waypoint it moves to
+    inside: bool = False  # back inside the box (the recovery proper over; the look move goes on)
 
 
 @dataclass
 class LookAt:
     deadline: float
     target: np.ndarray
+    since: float = -math.inf  # when it started: a lock after it is the presenter found
 
 
 class RobotController:
@@ -202,6 +227,11 @@ class RobotController:
         self.z_ref: float | None = None
         self.look: LookAt | None = None
         self.recovery: Recovery | None = None
+        # the presenter's head and shoulders (head top to shoulder line: the tracker's h) from the
+        # studio's configured height, for the zoom a look-at prepares
+        self.head_shoulder_m = (1.0 - NECK_FRACTION) * studio.presenter.height_m
+        self.lock_since = -math.inf  # frame time of the newest lock's first tracking track
+        self.look_since = -math.inf  # when the look-at (pan or look move) in progress began
         self.last_out: framing.FramingOutput | None = None
         self.height_error = 0.0
         self.zoom_limit = "ok"
@@ -242,6 +272,8 @@ class RobotController:
 
     def on_track(self, t: schemas.Track2D) -> None:
         self.sup.on_track(t.sim_time, t.status == "tracking")
+        if t.status == "tracking" and (self.track is None or not self.track.tracking):
+            self.lock_since = t.sim_time  # a new lock (the handover's init, the tracker's detection)
         self.track = framing.TrackSample.from_msg(t)
 
     def on_track3d(self, t: schemas.Track3D) -> None:
@@ -357,25 +389,123 @@ class RobotController:
         if self.recovery is not None:  # on its way back: the newer target follows the recovery
             self.recovery.look_target = target_world
             return
-        plan = None
         why = recovery.needs_recovery(self.guard, self.traj.q, presenter_xy)
-        if why is not None:
+        plan = self._plan_look_move(target_world, presenter_xy, why)
+        look_move = plan is not None  # its end pose is the checked look pose
+        if plan is None and why is not None:
             try:
                 plan = self._plan_recovery(presenter_xy, self.params.recovery_stop)
                 if self._look_at_goal(target_world, plan.target, presenter_xy) and self.params.recovery_stop != "home":
                     plan = self._plan_recovery(presenter_xy, "home")  # the look-at needs more than "inside"
             except recovery.RecoveryError as exc:
                 raise safety.SafetyError(f"look_at refused: {exc}", why) from None
-        start = self.traj.q if plan is None else plan.target
-        code = self._look_at_goal(target_world, start, presenter_xy)
-        if code:
-            raise safety.SafetyError("look_at refused: the pose would "
-                                     + ("enter the keep-out zone" if code == "keepout" else "leave the workspace"), code)
+        if not look_move:
+            start = self.traj.q if plan is None else plan.target
+            code = self._look_at_goal(target_world, start, presenter_xy)
+            if code:
+                raise safety.SafetyError("look_at refused: the pose would " + (
+                    "enter the keep-out zone" if code == "keepout" else "leave the workspace"), code)
         if plan is not None:
             self._start_recovery(plan, now, target_world)
             return
-        self.look = LookAt(now + self.params.look_at_timeout_s, target_world)
+        self.look = LookAt(now + self.params.look_at_timeout_s, target_world, now)
         self.pending_events.append(("look_at", f"turning to look at {target_world.round(2).tolist()}"))
+
+    def _plan_look_move(self, target_world: np.ndarray, presenter_xy, why: str | None) -> recovery.RecoveryPlan | None:
+        """The joint-space move to a pose that looks at ``target_world`` (module docstring), for a
+        robot outside the box (``why``) or a turn of more than ``look_move_deg``; None: not wanted,
+        or no look pose / path that passes the checks (the caller falls back)."""
+        if not self.params.look_move:
+            return None
+        q = self.traj.q
+        T_cam = self.base_T @ K.fk(self.m, q)["camera_optical"]
+        e_az, e_el = self._look_error(T_cam, target_world)
+        if why is None and math.hypot(e_az, e_el) <= math.radians(self.params.look_move_deg):
+            return None
+        best = None
+        for seed in self._look_seeds(q, e_az):
+            goal = self._look_pose(target_world, seed)
+            if goal is None:
+                continue
+            ko, ws = self.guard.check(goal, presenter_xy)
+            if ko < 0 or ws < self.params.recovery_margin_m:
+                continue
+            try:
+                plan = recovery.plan_recovery(
+                    self.guard, q, presenter_xy, self.params.recovery_speed_fraction * self.mapper.speed_cap,
+                    stop="home", margin_m=self.params.recovery_margin_m, target=goal,
+                    look_speed=self.params.look_move_speed_fraction * self.mapper.speed_cap)
+            except recovery.RecoveryError:
+                continue
+            if best is None or plan.duration_s < best.duration_s:
+                best = plan
+        return best
+
+    def _look_seeds(self, q: np.ndarray, e_az: float) -> list[np.ndarray]:
+        """Where the look pose's inverse kinematics starts: this pose with joint 1 turned by the
+        camera's bearing error (the arm's posture kept; the turn that stays within the joint's
+        limits, the shorter where both do), and the home pose."""
+        m = self.m
+        seeds = []
+        turns = [t for t in (e_az, e_az - 2 * math.pi, e_az + 2 * math.pi) if m.lower[0] <= q[0] + t <= m.upper[0]]
+        if turns:
+            s = q.copy()
+            s[0] += min(turns, key=abs)
+            seeds.append(s)
+        seeds.append(recovery.home_equivalent(m.lower, m.upper, m.home_q, q))
+        return seeds
+
+    def _look_pose(self, target_world: np.ndarray, q_from: np.ndarray) -> np.ndarray | None:
+        """The joints (inverse kinematics from ``q_from``) that put the camera, level, on the target;
+        None when they miss it by more than 2°."""
+        Rbw = self.base_T[:3, :3].T
+        q = np.asarray(q_from, float)
+        for _ in range(4):  # the camera moves with the joints: aim again from where the last solution put it
+            T = self.base_T @ K.fk(self.m, q)["camera_optical"]
+            hfov = self._zoom_for(float(np.linalg.norm(target_world - T[:3, 3])))
+            axis = Rbw @ framing.direction(*self._aim(T[:3, 3], target_world, hfov))
+            res = K.ik_camera(self.m, K.CameraTarget(axis=axis, level=True), q, weights=self.mapper.joint_weights)
+            if res.angle_error > math.radians(2.0) or not self.m.within_limits(res.q, tol=1e-6):
+                return None
+            q = res.q
+            T = self.base_T @ K.fk(self.m, q)["camera_optical"]
+            hfov = self._zoom_for(float(np.linalg.norm(target_world - T[:3, 3])))
+            if math.hypot(*self._look_error(T, target_world, hfov)) <= math.radians(self.params.look_at_done_deg):
+                return q
+        return None
+
+    def _aim(self, cam_world: np.ndarray, target_world: np.ndarray, hfov_deg: float) -> tuple[float, float]:
+        """(azimuth, elevation) of the camera axis that shows ``target_world`` (her head) where the
+        active scene wants it: the reference point (half the target height below the head) at the
+        ROI's centre; the image centre without a scene."""
+        az, el = framing.bearing(np.asarray(target_world, float) - cam_world)
+        if self.scene is None:
+            return az, el
+        cam = self.robot_cfg.camera
+        x0, y0, x1, y1 = self.scene.roi
+        u, v = 0.5 * (x0 + x1), 0.5 * (y0 + y1) - 0.5 * self.scene.target_height
+        t = math.tan(math.radians(hfov_deg) / 2.0)
+        # the target right of the axis by x (down by y) in the normalized image plane: the axis turns
+        # left of it (up from it) by atan(x) (atan(y))
+        return az + math.atan((u - 0.5) * 2.0 * t), el + math.atan((v - 0.5) * 2.0 * t * cam.height / cam.width)
+
+    def _look_error(self, T_cam: np.ndarray, target_world: np.ndarray,
+                    hfov_deg: float | None = None) -> tuple[float, float]:
+        """(azimuth, elevation) still to turn from the camera ``T_cam`` to the aim at the target
+        (:meth:`_aim`, at ``hfov_deg``, default the zoom now), radians."""
+        az_t, el_t = self._aim(T_cam[:3, 3], target_world, self.hfov if hfov_deg is None else hfov_deg)
+        az_c, el_c = framing.bearing(T_cam[:3, 2])
+        return (az_t - az_c + math.pi) % (2 * math.pi) - math.pi, el_t - el_c
+
+    def _zoom_for(self, dist_m: float) -> float:
+        """The field of view (degrees) at which the scene's target height fits a presenter ``dist_m``
+        away (head and shoulders ``head_shoulder_m`` tall); the zoom now without a scene."""
+        if self.scene is None or dist_m < 0.3:
+            return self.hfov
+        cam = self.robot_cfg.camera
+        lo, hi = cam.hfov_range_deg
+        t = 0.5 * cam.width * self.head_shoulder_m / (dist_m * cam.height * self.scene.target_height)
+        return float(np.clip(math.degrees(2.0 * math.atan(t)), lo, hi))
 
     def _look_at_goal(self, target_world: np.ndarray, q_from: np.ndarray, presenter_xy) -> str:
         """Why the look-at pose (inverse kinematics from ``q_from``) is not allowed: "" when it is."""
@@ -401,21 +531,36 @@ class RobotController:
         assert self.recovery is not None
         p = self.recovery.plan
         return {"code": p.reason, "phase": phase, "path": p.path, "duration_s": round(p.duration_s, 3),
-                "from_deg": str(np.degrees(p.waypoints[0]).round(1).tolist()),
+                "inside_s": round(p.inside_s, 3), "from_deg": str(np.degrees(p.waypoints[0]).round(1).tolist()),
                 "to_deg": str(np.degrees(p.target).round(1).tolist())}
 
     def _start_recovery(self, plan: recovery.RecoveryPlan, now: float, look_target: np.ndarray | None) -> None:
         self.look = None
+        self.look_since = now
         # the path at the recovery speed, with room for the accelerations and the guard's slow-downs
-        self.recovery = Recovery(plan, now + 2.0 * plan.duration_s + 2.0, look_target)
+        self.recovery = Recovery(plan, now + 2.0 * plan.duration_s + 2.0, look_target, inside=not plan.reason)
+        if not plan.reason:  # inside the box already: a look move only
+            self.pending_events.append(("look_at", f"turning to look at {self._target_text(look_target)}: "
+                                        f"joint-space move ({plan.path}, {plan.duration_s:.1f} s)"))
+            return
         what = "camera outside the workspace box" if plan.reason == "outside_workspace" else "a link in the keep-out zone"
-        self.pending_events.append(("recovery", f"{what}: joint-space move ({plan.path}, {plan.duration_s:.1f} s) "
-                                    f"back into the workspace before the look-at", self._recovery_data("start")))
+        self.pending_events.append(("recovery", f"{what}: joint-space move ({plan.path}, {plan.inside_s:.1f} s to "
+                                    f"the box, {plan.duration_s:.1f} s in all) back into the workspace before the "
+                                    f"look-at", self._recovery_data("start")))
+
+    @staticmethod
+    def _target_text(target: np.ndarray | None) -> str:
+        return "nothing" if target is None else str(np.asarray(target).round(2).tolist())
 
     def _end_recovery(self, phase: str, why: str) -> None:
-        if self.recovery is not None:
+        rec = self.recovery
+        if rec is None:
+            return
+        if not rec.inside:
             self.pending_events.append(("recovery", why, self._recovery_data(phase)))
-            self.recovery = None
+        elif phase != "done":  # the look move after it (or alone) did not get there
+            self.pending_events.append(("look_at", f"joint-space move {why}"))
+        self.recovery = None
 
     def _recovery_velocity(self, now: float) -> np.ndarray | None:
         """Joint velocity along the recovery path this cycle: straight towards the next waypoint, every
@@ -423,22 +568,43 @@ class RobotController:
         down into each waypoint. None when the recovery has ended."""
         rec = self.recovery
         assert rec is not None
-        wps = rec.plan.waypoints
+        plan = rec.plan
+        wps = plan.waypoints
         while rec.index < len(wps) and np.max(np.abs(wps[rec.index] - self.traj.q)) < math.radians(0.2):
             rec.index += 1
+        if not rec.inside and rec.index > plan.inside_index:
+            # back inside the box: the recovery is over; the look move runs on without a stop
+            self.pending_events.append(("recovery", "done", self._recovery_data("done")))
+            rec.inside = True
+            if rec.index < len(wps):
+                self.pending_events.append(("look_at", f"turning to look at {self._target_text(rec.look_target)}: "
+                                            f"joint-space move on from the recovery"))
+        if rec.inside and self._found(now, self.look_since):
+            # the camera found her on the way (a new lock, fresh): the framing law takes over from here
+            self._end_recovery("done", "done")
+            self.pending_events.append(("look_at", "done: tracking, the framing takes over"))
+            return None
         if rec.index >= len(wps) or now > rec.deadline:
             done = rec.index >= len(wps)
             look = rec.look_target
             self._end_recovery("done" if done else "timed_out", "done" if done else "timed out")
             if done and look is not None:
-                self.look = LookAt(now + self.params.look_at_timeout_s, look)
+                self.look = LookAt(now + self.params.look_at_timeout_s, look, now)
                 self.pending_events.append(("look_at", f"turning to look at {look.round(2).tolist()}"))
             return None
         e = wps[rec.index] - self.traj.q
         d = np.maximum(np.abs(e), 1e-12)
-        # path rate (1/s, joint velocity = rate · e): every joint under its recovery speed and under
-        # the speed from which RECOVERY_DECEL × its acceleration stops it at the waypoint
-        rate = float(np.min(np.minimum(rec.plan.speed / d, np.sqrt(2.0 * RECOVERY_DECEL * self.traj.a_max / d))))
+        # the joint distance to the next stop: through waypoints that only split a straight line
+        # (where the recovery's speed gives way to the look move's), into the next corner
+        brake = d.copy()
+        k = rec.index
+        while k + 1 < len(wps) and _collinear(wps[k] - wps[k - 1], wps[k + 1] - wps[k]):
+            brake += np.abs(wps[k + 1] - wps[k])
+            k += 1
+        # path rate (1/s, joint velocity = rate · e): every joint under its segment's speed and under
+        # the speed from which RECOVERY_DECEL × its acceleration stops it at that stop
+        speed = plan.speed_of(rec.index - 1)
+        rate = float(np.min(np.minimum(speed / d, np.sqrt(2.0 * RECOVERY_DECEL * self.traj.a_max * brake) / d)))
         return e * rate
 
     def _look_at_axes(self, T_cam: np.ndarray) -> tuple[framing.AxisSpeeds, float]:
@@ -446,16 +612,18 @@ class RobotController:
         by the active scene's balance speed (default 50 %) like the framing law; the mapper then
         keeps every joint under the e-stop speed cap. (axes, remaining angle in radians)."""
         assert self.look is not None
-        az_t, el_t = framing.bearing(self.look.target - T_cam[:3, 3])
-        az_c, el_c = framing.bearing(T_cam[:3, 2])
-        e_az = (az_t - az_c + math.pi) % (2 * math.pi) - math.pi
-        e_el = el_t - el_c
+        e_az, e_el = self._look_error(T_cam, self.look.target)
         bal = self.scene.balance if self.scene is not None else {"pan": 50.0, "tilt": 50.0}
         p, k = self.law.p, self.params.look_at_gain
         pan_cap, tilt_cap = abs(bal["pan"]) / 100.0 * p.pan_max_rad_s, abs(bal["tilt"]) / 100.0 * p.tilt_max_rad_s
         axes = framing.AxisSpeeds(pan=float(np.clip(k * e_az, -pan_cap, pan_cap)),
                                   tilt=float(np.clip(k * e_el, -tilt_cap, tilt_cap)))
         return axes, math.hypot(e_az, e_el)
+
+    def _found(self, now: float, since: float) -> bool:
+        """A lock that began at or after ``since`` and is tracking now (fresh): the presenter found."""
+        return (self.lock_since >= since - 1e-9 and self.track is not None and self.track.tracking
+                and now - self.track.stamp <= self.params.watchdog_timeout_s)
 
     def _camera_at(self, stamp: float) -> tuple[np.ndarray, float] | None:
         """(pose, hfov) of the camera at ``stamp``: from the measured RobotState at that time when there
@@ -499,10 +667,15 @@ class RobotController:
         joint_dq = None
         if self.recovery is not None and d.motion not in ("brake", "jog"):
             joint_dq = self._recovery_velocity(now)
+        if self.look is not None and d.motion == "auto" and self._found(now, self.look.since):
+            # a new lock since the look-at began: she is in view, the framing law frames her from here
+            self.pending_events.append(("look_at", "done: tracking, the framing takes over"))
+            self.look = None
+            self.z_ref = float((self.base_T @ K.fk(self.m, self.traj.q)["flange"])[2, 3])
         if d.motion == "brake":
             sp, self.phase = self.traj.step_brake(), "estop"
         elif joint_dq is not None:
-            self.phase = "recovery"
+            self.phase = "look_at" if self.recovery is not None and self.recovery.inside else "recovery"
         elif self.look is not None and d.motion != "jog":
             axes, remaining = self._look_at_axes(T_cam)
             self.phase = "look_at"
@@ -539,8 +712,9 @@ class RobotController:
             jog_lens = (j["zoom"], j["focus"])
             self.phase = "jog"
         if d.motion != "brake":
-            if joint_dq is not None:  # keep-out only: the recovery's path is planned to end inside the box
-                g = self.guard.filter(self.traj.q, joint_dq, presenter_xy, workspace=False)
+            if joint_dq is not None:  # keep-out only on the way back in (the path is planned to end inside the box)
+                inside = self.recovery is not None and self.recovery.inside
+                g = self.guard.filter(self.traj.q, joint_dq, presenter_xy, workspace=inside)
                 if g.reason and g.scale < 1.0:
                     self.pending_events.append(("keepout", f"recovery {g.reason}: motion scaled to {g.scale:.2f}"))
                 sp = self.traj.step_velocity(g.dq)
@@ -566,6 +740,11 @@ class RobotController:
             flo, fhi = self.robot_cfg.camera.focus_range_m
             self.focus = float(np.clip(self.focus + 2.0 * focus * CYCLE_S, flo, fhi))
             return
+        if motion != "auto" and self.scene is not None:
+            target = self.look.target if self.look is not None else (
+                self.recovery.look_target if self.recovery is not None else None)
+            if target is not None:
+                self._prezoom(T_cam, target)
         if motion != "auto" or self.scene is None or out is None:
             return
         cam0 = self._camera_at(self.track.stamp) if self.track else None
@@ -580,6 +759,25 @@ class RobotController:
                             face_direction=face)
         self.hfov, self.focus, self.height_error = zo.hfov_deg, zo.focus_m, zo.height_error
         self.zoom_limit = zo.zoom_limit
+
+    def _prezoom(self, T_cam: np.ndarray, target: np.ndarray) -> None:
+        """While it turns to look at ``target`` (her head, from the overhead estimate), the lens goes
+        to the zoom and focus at which the scene's target height fits that distance (head and
+        shoulders ``head_shoulder_m`` tall), at the lens's servo speeds: the framing
+        law then starts near its target height instead of zooming after the lock."""
+        cam = self.robot_cfg.camera
+        dist = float(np.linalg.norm(np.asarray(target, float) - T_cam[:3, 3]))
+        if dist < 0.3:
+            return
+        lo, hi = cam.hfov_range_deg
+        goal = self._zoom_for(dist)
+        step = (hi - lo) / self.zf.lens.zoom_travel_s * CYCLE_S
+        self.hfov = float(self.hfov + np.clip(goal - self.hfov, -step, step))
+        flo, fhi = cam.focus_range_m
+        f_goal = float(np.clip(dist, flo, fhi))
+        dstep = self.zf.focus_rate * CYCLE_S  # dioptres per cycle
+        inv = 1.0 / self.focus + np.clip(1.0 / f_goal - 1.0 / self.focus, -dstep, dstep)
+        self.focus = float(np.clip(1.0 / inv, flo, fhi))
 
     def _settle(self, now: float, out: framing.FramingOutput | None) -> None:
         if self.settle != "switching":
