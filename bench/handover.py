@@ -15,7 +15,9 @@ and reporting sets, disjoint): both robots parked turned away from the set (join
 the controller's workspace box, the presenter standing at a seeded mark; the rows add the seed,
 the start pose, whether it was outside the box, the recovery's events, and the joint-limit and
 keep-out violations of the measured joints (every 4 ms tick) during the recovery and over the run
-(keep-out: a link point within the controller's ``keepout_radius_m`` of the true presenter).
+(keep-out: a link point within the controller's ``keepout_radius_m`` of the true presenter). A run
+in which the launcher restarted services (the box stalled them as hung: the recording ends there)
+is run again once; the rows say which attempt they are from, the JSON's options list the reruns.
 Output of that family: ``bench/results/handover_parked.json`` (per-camera rows and a summary row
 per robot and overall: start-up p50/p95 with counts, a run that never settled counted as above
 any bar). The trackers, the controllers, the
@@ -59,6 +61,7 @@ tracker offline, ``--param SERVICE.KEY=VALUE`` tries a setting without editing t
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -90,7 +93,6 @@ PARKED_J1_DEG = (120.0, 180.0)
 PARKED_SPREAD_DEG = (0.0, 30.0, 30.0, 45.0, 30.0, 45.0)
 PARKED_FLOOR_M = 0.05  # every link point at least this high (a pose a robot can stand in)
 PARKED_BAR_S = 5.0
-NEVER_S = 1e6  # a start-up percentile this large or more is one of the runs that never settled: null
 # the overhead tracker and the handover as lockstep consumers too: the sim's clock waits for their
 # estimates and commands, so a run repeats (without, the timing of the handover's commands
 # against the frames varied between runs: 3 and 4 false losses from the same code)
@@ -250,10 +252,14 @@ def parked_summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def _percentile_or_none(t: np.ndarray, q: float) -> float | None:
-    """The ``q``th percentile of start-up times where a run that never settled (inf) ranks above
-    every other; None when the percentile falls on such a run."""
-    v = float(np.percentile(np.where(np.isfinite(t), t, 2.0 * NEVER_S), q))
-    return None if v >= NEVER_S else v
+    """The ``q``th percentile (linear between ranks, numpy's default) of start-up times, where a
+    run that never settled (inf) ranks above every other; None when it takes part in the percentile."""
+    v = np.sort(np.asarray(t, float))
+    rank = q / 100.0 * (len(v) - 1)
+    lo, hi = int(math.floor(rank)), int(math.ceil(rank))
+    if not np.isfinite(v[hi]) or not np.isfinite(v[lo]):
+        return None
+    return float(v[lo] + (rank - lo) * (v[hi] - v[lo]))
 
 
 def startup_ok(s, roi, target) -> np.ndarray:
@@ -395,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     for scenario in args.scenarios:
         if scenario not in spans:
             ap.error(f"unknown scenario {scenario!r}; known: {', '.join(spans)}")
-    rows, parked, info, renderer = [], [], {}, None
+    rows, parked, info, renderer, reruns = [], [], {}, None, []
     with tempfile.TemporaryDirectory(prefix="bench-handover-") as tmpd:
         tmp = Path(tmpd)
         rd = centre_rundown(tmp / "rundown.yaml")
@@ -408,12 +414,21 @@ def main(argv: list[str] | None = None) -> int:
                     path = str(parked_pose_scenario(tmp / f"{name}.yaml", seed))
                 else:
                     path = scenario
-                print(f"handover: {name}, {spans[scenario]} frames (lockstep)", file=sys.stderr, flush=True)
-                run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=spans[scenario],
-                                params=merge_params(merge_params(loop_params(path, rd), LOCKSTEP_ALL), overrides),
-                                log_path=tmp / f"{name}.log", perturb=perturb_of(args),
-                                robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
-                run_studio(run, args.wall_budget_s, name)
+                for attempt in (1, 2):
+                    print(f"handover: {name}, {spans[scenario]} frames (lockstep)", file=sys.stderr, flush=True)
+                    run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=spans[scenario],
+                                    params=merge_params(merge_params(loop_params(path, rd), LOCKSTEP_ALL), overrides),
+                                    log_path=tmp / f"{name}.log", perturb=perturb_of(args),
+                                    robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
+                    run_studio(run, args.wall_budget_s, name)
+                    faults = [e.reason for e in run.events_of("fault", "launcher")]
+                    if seed is None or not faults or attempt == 2:
+                        break
+                    # the launcher restarted services mid-run (the box stalled them: "hung"): the
+                    # recording ends there; a parked-pose run is run again once, and says so
+                    print(f"  {name}: launcher faults ({faults[0]}); running it again", file=sys.stderr, flush=True)
+                    reruns.append({"run": name, "fault": faults[0]})
+                    run.cleanup()
                 if args.dump:
                     from bench.closed_loop import dump_recording
 
@@ -421,7 +436,8 @@ def main(argv: list[str] | None = None) -> int:
                 if seed is None:
                     rows += camera_rows(run, scenario)
                 else:
-                    parked += parked_rows(run, seed, path)
+                    parked += [{**r, "attempt": attempt, "launcher_faults": len(faults)}
+                               for r in parked_rows(run, seed, path)]
                 info[name] = {"wall_s": round(run.wall_s, 1), "frames": run.frames_seen,
                               "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()},
                               "events": _event_counts(run)}
@@ -436,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     if parked:
         summary = parked_summary(parked)
         path = common.write("handover_parked", parked + summary,
-                            {**options, "seeds": args.seeds, "j1_from_home_deg": list(PARKED_J1_DEG),
+                            {**options, "seeds": args.seeds, "reruns": reruns, "j1_from_home_deg": list(PARKED_J1_DEG),
                              "spread_deg": list(PARKED_SPREAD_DEG)}, renderer, out_dir=args.out)
         print(common.table(parked, PARKED_COLUMNS))
         print()

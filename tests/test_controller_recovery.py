@@ -282,9 +282,15 @@ def test_look_at_from_outside_the_box_recovers_slowly_then_moves_on_to_the_look_
     assert ("recovery", "done") in kinds and kinds.index(("recovery", "done")) < len(kinds) - 1
     after = kinds[kinds.index(("recovery", "done")) + 1:]
     assert after[0][0] == "look_at" and after[0][1].startswith("turning")
-    # the move ends at the look pose: the camera on her already, the look-at after it has nothing
-    # left to turn (done in the cycle the move ends)
-    assert after[-1] == ("look_at", "done") and ctl.look is None
+    # the move ends at the look pose: the camera on her already, the look-at after it has (almost)
+    # nothing left to turn
+    assert _angle_to(ctl.camera_T(), target) < 1.5
+    t_end = now
+    while ctl.look is not None and now < t_end + 1.0:
+        ctl.presenter_stamp = now
+        ctl.cycle(now)
+        now += 0.004
+    assert ctl.look is None and now - t_end < 0.3 and ctl.pending_events[-1][:2] == ("look_at", "done")
     assert _angle_to(ctl.camera_T(), target) < 1.0
     assert ctl.guard.check(ctl.traj.q, PRESENTER)[1] >= ctl.params.recovery_margin_m - 1e-3
 

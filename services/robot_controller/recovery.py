@@ -195,9 +195,13 @@ def plan_recovery(guard: MotionGuard, q0: np.ndarray, presenter_xy: np.ndarray |
     ko0, ws0 = guard.check(q0, presenter_xy)
     best: RecoveryPlan | None = None
     tried = []
-    for name, corners in _candidates(q0, target).items():
-        Q, seg = _dense(corners, step_rad)
-        ko, ws = guard.clearances(Q, presenter_xy)
+    cands = _candidates(q0, target)
+    dense = [_dense(corners, step_rad) for corners in cands.values()]
+    # every candidate's samples through the guard at once (one batched forward-kinematics call)
+    ko_all, ws_all = guard.clearances(np.concatenate([Q for Q, _ in dense]), presenter_xy)
+    cuts = np.cumsum([0] + [len(Q) for Q, _ in dense])
+    for (name, corners), (Q, seg), a, b in zip(cands.items(), dense, cuts[:-1], cuts[1:]):
+        ko, ws = ko_all[a:b], ws_all[a:b]
         # keep-out: clear everywhere, or (from a start inside it) never closer than at the start
         bad_ko = (ko < 0) & (ko < ko0 - 1e-9)
         bad_ws = ws < min(ws0, 0.0) - 1e-9

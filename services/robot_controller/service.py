@@ -423,10 +423,10 @@ class RobotController:
         if why is None and math.hypot(e_az, e_el) <= math.radians(self.params.look_move_deg):
             return None
         best = None
-        for seed in self._look_seeds(q, e_az):
-            goal = self._look_pose(target_world, seed)
-            if goal is None:
-                continue
+        goals = [g for g in (self._look_pose(target_world, seed) for seed in self._look_seeds(q, e_az)) if g is not None]
+        goals += [g for g in (self._look_pose(target_world, s) for s in
+                              (self._shared_turn(q, g) for g in list(goals)) if s is not None) if g is not None]
+        for goal in goals:
             ko, ws = self.guard.check(goal, presenter_xy)
             if ko < 0 or ws < self.params.recovery_margin_m:
                 continue
@@ -454,6 +454,31 @@ class RobotController:
             seeds.append(s)
         seeds.append(recovery.home_equivalent(m.lower, m.upper, m.home_q, q))
         return seeds
+
+    def _shared_turn(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+        """``goal`` with joint 1's turn shared with the wrist joint that pans the camera there (the
+        one whose motion turns the camera's bearing most, without tilting it): each takes the part
+        it turns in the same time at its look speed, so the turn takes about as long as the faster
+        share. None without such a joint, or when the share leaves its limits."""
+        m = self.m
+        az0, el0 = framing.bearing(K.fk(m, goal)["camera_optical"][:3, 2])
+        best, gain = None, 0.0
+        for j in range(1, m.dof):
+            g = goal.copy()
+            g[j] += 1e-3
+            az, el = framing.bearing(K.fk(m, g)["camera_optical"][:3, 2])
+            d_az, d_el = (az - az0) / 1e-3, (el - el0) / 1e-3
+            if abs(d_az) > 0.9 and abs(d_el) < 0.2 and abs(d_az) > abs(gain):
+                best, gain = j, d_az
+        if best is None:
+            return None
+        cap = self.mapper.speed_cap
+        share = cap[0] / (cap[0] + cap[best])  # joint 1's part of the turn
+        turn = goal[0] - q[0]
+        s = goal.copy()
+        s[0] = q[0] + share * turn
+        s[best] = goal[best] + (1.0 - share) * turn / gain
+        return s if m.within_limits(s, tol=1e-6) else None
 
     def _look_pose(self, target_world: np.ndarray, q_from: np.ndarray) -> np.ndarray | None:
         """The joints (inverse kinematics from ``q_from``) that put the camera, level, on the target;
