@@ -17,7 +17,8 @@ the start pose, whether it was outside the box, the recovery's events, and the j
 keep-out violations of the measured joints (every 4 ms tick) during the recovery and over the run
 (keep-out: a link point within the controller's ``keepout_radius_m`` of the true presenter). A run
 in which the launcher restarted services (the box stalled them as hung: the recording ends there)
-is run again once; the rows say which attempt they are from, the JSON's options list the reruns.
+is run again, up to ``PARKED_ATTEMPTS`` in all; the rows say which attempt they are from, the JSON's
+options list the reruns.
 Output of that family: ``bench/results/handover_parked.json`` (per-camera rows and a summary row
 per robot and overall: start-up p50/p95 with counts, a run that never settled counted as above
 any bar). The trackers, the controllers, the
@@ -93,6 +94,7 @@ PARKED_J1_DEG = (120.0, 180.0)
 PARKED_SPREAD_DEG = (0.0, 30.0, 30.0, 45.0, 30.0, 45.0)
 PARKED_FLOOR_M = 0.05  # every link point at least this high (a pose a robot can stand in)
 PARKED_BAR_S = 5.0
+PARKED_ATTEMPTS = 3  # a run the launcher restarted services in (the box stalled them) is run again
 # the overhead tracker and the handover as lockstep consumers too: the sim's clock waits for their
 # estimates and commands, so a run repeats (without, the timing of the handover's commands
 # against the frames varied between runs: 3 and 4 false losses from the same code)
@@ -414,7 +416,7 @@ def main(argv: list[str] | None = None) -> int:
                     path = str(parked_pose_scenario(tmp / f"{name}.yaml", seed))
                 else:
                     path = scenario
-                for attempt in (1, 2):
+                for attempt in range(1, PARKED_ATTEMPTS + 1):
                     print(f"handover: {name}, {spans[scenario]} frames (lockstep)", file=sys.stderr, flush=True)
                     run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=spans[scenario],
                                     params=merge_params(merge_params(loop_params(path, rd), LOCKSTEP_ALL), overrides),
@@ -422,10 +424,10 @@ def main(argv: list[str] | None = None) -> int:
                                     robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
                     run_studio(run, args.wall_budget_s, name)
                     faults = [e.reason for e in run.events_of("fault", "launcher")]
-                    if seed is None or not faults or attempt == 2:
+                    if seed is None or not faults or attempt == PARKED_ATTEMPTS:
                         break
                     # the launcher restarted services mid-run (the box stalled them: "hung"): the
-                    # recording ends there; a parked-pose run is run again once, and says so
+                    # recording ends there; a parked-pose run is run again, and says so
                     print(f"  {name}: launcher faults ({faults[0]}); running it again", file=sys.stderr, flush=True)
                     reruns.append({"run": name, "fault": faults[0]})
                     run.cleanup()
