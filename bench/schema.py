@@ -27,6 +27,9 @@ METRICS: dict[str, tuple[str, ...]] = {
                     "max_joint_speed_ratio", "max_joint_accel_ratio", "limit_violations", "keepout_violations",
                     "latency_frame_to_command_p50_ms", "latency_frame_to_command_p99_ms", "latency_true"),
     "handover": ("loss_delay_frames", "false_loss_per_1000", "reacquire_s", "wrong_target_locks", "startup_s"),
+    # the parked-pose family of studio bench handover (its own file: handover_parked.json)
+    "handover_parked": ("seed", "seed_set", "camera", "outside_box", "startup_s", "startup_p50_s", "startup_p95_s",
+                        "within_bar", "startup_failures", "recovery_limit_violations", "recovery_keepout_violations"),
     "rundown": ("switches", "settle_p50_s", "settle_p95_s", "settle_failures"),
     "api": ("clients", "requests", "p50_ms", "p99_ms", "errors_5xx"),
     "startup": ("config", "runs", "services", "listed_p50_s", "listed_max_s", "stop_s", "left_behind"),

@@ -215,6 +215,8 @@ def test_look_at_is_limited_by_the_speed_cap_and_the_scenes_balance(balance_pan)
     target = c + 3.0 * np.array([math.cos(a), math.sin(a), 0.0])
     ctl.on_control(schemas.ControlCommand(robot="rx160l", action="look_at", target=target.tolist()), 0.0)
     assert ctl.look is not None
+    turn = abs(ctl._look_error(T0, target)[0])  # the pan to its aim (30°, less where the ROI is left of centre)
+    assert math.radians(20.0) < turn <= math.radians(30.0) + 1e-6
     pan_cap = (balance_pan if balance_pan is not None else 50.0) / 100 * ctl.law.p.pan_max_rad_s
     now, yaw_prev, fastest = 0.0, az0, 0.0
     while ctl.look is not None and now < 6.0:
@@ -228,10 +230,17 @@ def test_look_at_is_limited_by_the_speed_cap_and_the_scenes_balance(balance_pan)
     assert ctl.look is None and ("look_at", "done") in ctl.pending_events
     assert fastest <= pan_cap * 1.02  # the balance speed (2 %: the horizon correction's share)
     assert fastest >= 0.9 * pan_cap  # and it did turn at about that speed
-    assert now >= math.radians(30.0) / pan_cap  # so it took at least angle / balance speed
+    assert now >= turn / pan_cap  # so it took at least angle / balance speed
+    # where the target ends up in the image: the image centre without a scene; with one, where the
+    # scene wants her head (half the target height above the ROI's centre)
     T = ctl.camera_T()
-    d = (target - T[:3, 3]) / np.linalg.norm(target - T[:3, 3])
-    assert math.degrees(math.acos(min(1.0, float(d @ T[:3, 2])))) < 1.0
+    p = np.linalg.inv(T) @ np.append(target, 1.0)
+    W, H = ctl.robot_cfg.camera.width, ctl.robot_cfg.camera.height
+    f = 0.5 * W / math.tan(math.radians(ctl.hfov) / 2)
+    u, v = (0.5 * W + f * p[0] / p[2]) / W, (0.5 * H + f * p[1] / p[2]) / H
+    want = (0.5, 0.5) if balance_pan is None else (0.5 * (ROI_LEFT[0] + ROI_LEFT[2]),
+                                                   0.5 * (ROI_LEFT[1] + ROI_LEFT[3]) - 0.5 * 0.2)
+    assert (u, v) == pytest.approx(want, abs=0.02)
 
 
 def test_inverted_roi_override_is_refused_with_an_event_and_nothing_changes(lockstep):
