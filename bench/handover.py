@@ -17,7 +17,7 @@ the start pose, whether it was outside the box, the recovery's events, and the j
 keep-out violations of the measured joints (every 4 ms tick) during the recovery and over the run
 (keep-out: a link point within the controller's ``keepout_radius_m`` of the true presenter). A run
 in which the launcher restarted services (the box stalled them as hung: the recording ends there)
-is run again, up to ``PARKED_ATTEMPTS`` in all; the rows say which attempt they are from, the JSON's
+(its recording short of the run's frames) is run again, up to ``PARKED_ATTEMPTS`` in all; the rows say which attempt they are from, the JSON's
 options list the reruns.
 Output of that family: ``bench/results/handover_parked.json`` (per-camera rows and a summary row
 per robot and overall: start-up p50/p95 with counts, a run that never settled counted as above
@@ -424,12 +424,16 @@ def main(argv: list[str] | None = None) -> int:
                                     robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
                     run_studio(run, args.wall_budget_s, name)
                     faults = [e.reason for e in run.events_of("fault", "launcher")]
-                    if seed is None or not faults or attempt == PARKED_ATTEMPTS:
+                    # the sim's own exit at the run's end is a fault to the launcher too: only a run
+                    # short of its frames was cut
+                    if seed is None or run.frames_seen >= spans[scenario] or attempt == PARKED_ATTEMPTS:
                         break
                     # the launcher restarted services mid-run (the box stalled them: "hung"): the
                     # recording ends there; a parked-pose run is run again, and says so
-                    print(f"  {name}: launcher faults ({faults[0]}); running it again", file=sys.stderr, flush=True)
-                    reruns.append({"run": name, "fault": faults[0]})
+                    why = faults[0] if faults else "no launcher fault"
+                    print(f"  {name}: {run.frames_seen} of {spans[scenario]} frames ({why}); running it again",
+                          file=sys.stderr, flush=True)
+                    reruns.append({"run": name, "frames": run.frames_seen, "fault": why})
                     run.cleanup()
                 if args.dump:
                     from bench.closed_loop import dump_recording

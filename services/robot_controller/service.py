@@ -481,8 +481,9 @@ class RobotController:
         return s if m.within_limits(s, tol=1e-6) else None
 
     def _look_pose(self, target_world: np.ndarray, q_from: np.ndarray) -> np.ndarray | None:
-        """The joints (inverse kinematics from ``q_from``) that put the camera, level, on the target;
-        None when they miss it by more than 2°."""
+        """The joints (inverse kinematics from ``q_from``) that aim the camera, level, at the target
+        the way :meth:`_aim` wants it (at the zoom the lens is preparing, :meth:`_zoom_for`); None
+        when no solution gets within ``look_at_done_deg`` of that aim."""
         Rbw = self.base_T[:3, :3].T
         q = np.asarray(q_from, float)
         for _ in range(4):  # the camera moves with the joints: aim again from where the last solution put it
