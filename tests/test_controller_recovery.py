@@ -369,29 +369,39 @@ def _lock(ctl: RobotController, t: float, status: str = "tracking") -> None:
                                  likelihood=1.0, status=status, width=W, height=H))
 
 
-def test_a_new_lock_ends_the_look_at_and_the_framing_takes_over():
-    m = K.model("RX160L")
+def test_a_new_lock_ends_the_look_move_and_the_framing_takes_over_a_pan_runs_on():
+    m = K.model("RX90")
     q0 = m.home_q.copy()
-    q0[0] = math.radians(5.0)  # she is ~30° off: a pan, not a look move
-    ctl = _parked_controller("rx160l", q0)
+    q0[0] = math.radians(150.0)  # turned away, inside the box: a look move
+    ctl = _parked_controller("rx90", q0)
     _on_air(ctl)
     _lock(ctl, 0.0)  # a lock from before the look-at (the track it lost) does not end it
     _lock(ctl, 0.04, "lost")
-    ctl.on_control(schemas.ControlCommand(robot="rx160l", action="look_at", target=[0.0, 0.0, 1.6]), 0.08)
-    assert ctl.look is not None and ctl.recovery is None
+    ctl.on_control(schemas.ControlCommand(robot="rx90", action="look_at", target=[0.0, 0.0, 1.6]), 0.08)
+    assert ctl.recovery is not None and ctl.recovery.inside
     now = 0.08
-    for k in range(50):  # she is not in view yet: the look-at turns
+    for k in range(50):  # she is not in view yet: the move goes on
         ctl.presenter_stamp = now
         if k % 10 == 0:
             _lock(ctl, now, "lost")
         ctl.cycle(now)
         now += 0.004
-    assert ctl.look is not None and ctl.phase == "look_at"
+    assert ctl.recovery is not None and ctl.phase == "look_at"
     _lock(ctl, now)  # the handover's init on her: a new lock
     ctl.presenter_stamp = now
     ctl.cycle(now)
-    assert ctl.look is None and ctl.phase not in ("look_at", "recovery")
+    assert ctl.recovery is None and ctl.look is None and ctl.phase not in ("look_at", "recovery")
     assert ("look_at", "done: tracking, the framing takes over") in [(e[0], e[1]) for e in ctl.pending_events]
+    # a pan look-at (a small turn) runs on to its aim whatever the tracker says, as before
+    q1 = m.home_q.copy()
+    ctl = _parked_controller("rx90", q1)
+    _on_air(ctl)
+    ctl.on_control(schemas.ControlCommand(robot="rx90", action="look_at", target=[0.5, 0.0, 1.6]), 0.0)
+    assert ctl.look is not None and ctl.recovery is None
+    _lock(ctl, 0.01)
+    ctl.presenter_stamp = 0.012
+    ctl.cycle(0.012)
+    assert ctl.look is not None
 
 
 def test_a_look_move_ends_where_the_scene_wants_her_with_the_lens_ready():

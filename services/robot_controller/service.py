@@ -693,11 +693,6 @@ class RobotController:
         joint_dq = None
         if self.recovery is not None and d.motion not in ("brake", "jog"):
             joint_dq = self._recovery_velocity(now)
-        if self.look is not None and d.motion == "auto" and self._found(now, self.look.since):
-            # a new lock since the look-at began: she is in view, the framing law frames her from here
-            self.pending_events.append(("look_at", "done: tracking, the framing takes over"))
-            self.look = None
-            self.z_ref = float((self.base_T @ K.fk(self.m, self.traj.q)["flange"])[2, 3])
         if d.motion == "brake":
             sp, self.phase = self.traj.step_brake(), "estop"
         elif joint_dq is not None:
@@ -766,11 +761,9 @@ class RobotController:
             flo, fhi = self.robot_cfg.camera.focus_range_m
             self.focus = float(np.clip(self.focus + 2.0 * focus * CYCLE_S, flo, fhi))
             return
-        if motion != "auto" and self.scene is not None:
-            target = self.look.target if self.look is not None else (
-                self.recovery.look_target if self.recovery is not None else None)
-            if target is not None:
-                self._prezoom(T_cam, target)
+        if motion != "auto" and self.scene is not None and self.recovery is not None \
+                and self.recovery.look_target is not None:
+            self._prezoom(T_cam, self.recovery.look_target)
         if motion != "auto" or self.scene is None or out is None:
             return
         cam0 = self._camera_at(self.track.stamp) if self.track else None
@@ -787,7 +780,7 @@ class RobotController:
         self.zoom_limit = zo.zoom_limit
 
     def _prezoom(self, T_cam: np.ndarray, target: np.ndarray) -> None:
-        """While it turns to look at ``target`` (her head, from the overhead estimate), the lens goes
+        """While a look move turns to ``target`` (her head, from the overhead estimate), the lens goes
         to the zoom and focus at which the scene's target height fits that distance (head and
         shoulders ``head_shoulder_m`` tall), at the lens's servo speeds: the framing
         law then starts near its target height instead of zooming after the lock."""
