@@ -55,8 +55,11 @@ the path is slow only while it is outside the box (the recovery, ``done`` once i
 inside) and runs on, without a stop, at ``look_move_speed_fraction`` × the e-stop speed cap to
 the look pose, so the look-at after it has (almost) nothing left to turn. A look-at from inside
 the box that would turn the camera more than ``look_move_deg`` is the same planned joint-space
-move (a robot parked turned away from the set), instead of a pan at the balance speed. A path
-that cannot be planned falls back to the recovery into the box and the pan. A refused command's
+move (a robot parked turned away from the set), instead of a pan at the balance speed. During a
+look move the lens goes to the scene's target height, and a new tracking lock once it is inside
+the box hands over to the framing law. Every look-at aims her head where the scene wants it (half
+the target height above the ROI's centre). A path that cannot be planned falls back to the
+recovery into the box and the pan. A refused command's
 Event carries ``data["code"]`` (safety.SafetyError.code), so the handover can tell a robot that is
 recovering from one that cannot do it.
 
