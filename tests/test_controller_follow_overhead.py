@@ -136,6 +136,19 @@ def test_no_following_before_the_first_track():
     assert ctl.watchdog == "holding" and ctl.phase == "holding"
 
 
+@pytest.mark.parametrize("status", ["initializing", "too_small"])
+def test_a_tracker_that_does_not_report_her_lost_holds(status):
+    """Only a tracker that had her and lost her (lost, or stopped by the handover to re-initialise)
+    lets the framing follow the overhead: a restarted tracker, initializing, holds the robot."""
+    ctl = _controller(follow_overhead_s=8.0)
+    start = _in_front(ctl)
+    _take(ctl, 1, 0.0)
+    phases: list[str] = []
+    now, where = _run(ctl, start, 0.0, 1.0, "tracking", np.zeros(3), phases)
+    now, where = _run(ctl, where, now, now + 1.0, status, _walk(ctl), phases)
+    assert ctl.watchdog == "holding" and "overhead" not in phases
+
+
 def test_a_silent_tracker_holds_even_with_a_fresh_overhead_estimate():
     """A tracker that stops publishing (dead, or its link) is a fault: the watchdog holds the robot;
     only a tracker that reports the track lost lets the framing follow the overhead estimate."""

@@ -117,6 +117,9 @@ log = logging.getLogger("studio.controller")
 CYCLE_S = trajectory.CYCLE_S
 CLOCK_RESTART_S = 1.0  # the robot clock jumping back by more than this: a restarted sim, a new clock
 RESYNC_CYCLES = 5  # real time: how far (in cycles) the cycle grid may drift from the robot clock
+# the tracker statuses that mean it had her and lost her: the framing may follow the overhead
+# estimate (lost by its own tests or the handover's, or stopped by the handover to re-initialise)
+FOLLOW_STATUSES = ("lost", "stopped")
 
 
 class ClockRate:
@@ -237,6 +240,7 @@ class RobotController:
         self.presenter_stamp = -math.inf
         self.presenter_height_m = studio.presenter.height_m  # the configured height, as the handover's
         self._overhead_sample: tuple[float, framing.TrackSample, tuple[np.ndarray, float]] | None = None
+        self.track_status = ""  # the newest Track2D's status
         self.scene: framing.SceneFraming | None = None
         self.scene_msg: schemas.CameraScene | None = None
         self.scene_id = ""
@@ -308,6 +312,7 @@ class RobotController:
         if t.status == "tracking" and (self.track is None or not self.track.tracking):
             self.lock_since = t.sim_time  # a new lock (the handover's init, the tracker's detection)
         self.track = framing.TrackSample.from_msg(t)
+        self.track_status = t.status
 
     def on_track3d(self, t: schemas.Track3D) -> None:
         if self._older(t.sim_time, self.presenter_stamp):
@@ -795,13 +800,16 @@ class RobotController:
         """The overhead estimate as the track to frame while the 2D track is lost
         (``follow_overhead_s``), with the camera of its time: the configured presenter projected from the camera at the
         estimate's time, like the handover's init; None when following it does not apply: a fresh
-        tracking track; no fresh track at all (a silent tracker is a fault: hold); no fresh estimate;
+        tracking track; no fresh track at all (a silent tracker is a fault: hold); a tracker that is
+        not reporting her lost (``FOLLOW_STATUSES``: a restarted one initializing); no fresh estimate;
         lost longer than ``follow_overhead_s`` or never tracked; the presenter behind the lens or far
         outside the image (the handover's look_at then)."""
         if self.params.follow_overhead_s <= 0 or self.sup.watchdog.ok(now) or self.track is None:
             return None
         if self.sup.watchdog.age(now) > self.params.watchdog_timeout_s:
             return None  # the tracker is silent (dead, or its link): the watchdog holds, as for any fault
+        if self.track_status not in FOLLOW_STATUSES:
+            return None  # e.g. a restarted tracker, initializing: it never had her, a fault like silence
         if (self.sup.watchdog.since_tracking(now) > self.params.follow_overhead_s
                 or self._presenter_fresh(now) is None):
             return None
