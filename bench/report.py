@@ -42,6 +42,9 @@ COLUMNS = {
     "console": ["figure", "median", "max", "n", "within_bar", "bar"],
     "demo": ["camera", "scene", "takes", "takes_settled_pct", "settle_p50_s", "settle_p95_s", "losses",
              "settled_onair_pct", "realtime_factor", "first_take_s"],
+    "handover_parked": ["scenario", "seed", "camera", "robot", "j1_deg", "outside_box", "recovery_end_s", "startup_s",
+                        "startup_p95_s", "startup_max_s", "within_bar", "recovery_limit_violations",
+                        "recovery_keepout_violations", "limit_violations", "keepout_violations"],
 }
 
 
@@ -50,7 +53,8 @@ COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml",
             "closed_loop_approach": ("closed-loop --scenarios approach_straight gen_approach_100000.yaml … "
                                      "gen_approach_100005.yaml --frames 350 --realtime-s 0 --latency zero|measured"),
             "closed_loop_hold_angle": "closed-loop --scenarios approach_straight --hold-angle --frames 350 --realtime-s 0",
-            "shot_recall": "shot_recall"}
+            "shot_recall": "shot_recall",
+            "handover_parked": "handover --scenarios startup_parked --seeds 100000-100019"}
 
 
 def command(name: str) -> str:

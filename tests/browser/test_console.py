@@ -303,9 +303,13 @@ def test_6_manual_jog_by_held_button_and_keyboard(studio, api, console):
     c.page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     c.page.mouse.down()
     _hold_while_the_sim_advances(studio)
+    # repeated while held, however fast the sim renders its frames meanwhile
+    deadline = time.monotonic() + SLOW_S
+    while _jogs(c) < 3 and time.monotonic() < deadline:
+        c.page.wait_for_timeout(100)  # the page's requests reach the recorder during Playwright calls
     c.page.mouse.up()
     held = _jogs(c)
-    assert held >= 3, c.mutations()  # repeated while held
+    assert held >= 3, c.mutations()
     time.sleep(1.0)
     assert _jogs(c) <= held + 1, "the page went on jogging after the button was released"
     assert not c.page.inner_text("#jog-msg"), c.page.inner_text("#jog-msg")  # every jog accepted
