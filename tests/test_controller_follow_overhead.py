@@ -38,6 +38,12 @@ def _take(ctl: RobotController, take_id: int, now: float) -> None:
         transition_s=1.0, cameras={"cam1": schemas.CameraScene(roi=list(ROI), target_height=0.2)}), now)
 
 
+def _estimate(where: np.ndarray, now: float) -> schemas.Track3D:
+    """The overhead tracker's estimate of her at ``where`` (floor point), frame time ``now``."""
+    return schemas.Track3D(frame_seq=0, sim_time=now, wall_time=0.0, x=float(where[0]), y=float(where[1]), z=0.0,
+                           spread=[0.05] * 3, likelihood=0.9, status="tracking")
+
+
 def _seen(ctl: RobotController, where: np.ndarray):
     """The presenter's omega pose in the camera as it is now (the configured height)."""
     cam = ctl.robot_cfg.camera
@@ -54,9 +60,7 @@ def _run(ctl: RobotController, start: np.ndarray, t0: float, t1: float, status: 
         if now >= next_frame - 1e-9:
             where = start + walk * (now - t0)
             pose = _seen(ctl, where)
-            ctl.on_track3d(schemas.Track3D(frame_seq=0, sim_time=now, wall_time=0.0, x=float(where[0]),
-                                           y=float(where[1]), z=0.0, spread=[0.05] * 3, likelihood=0.9,
-                                           status="tracking"))
+            ctl.on_track3d(_estimate(where, now))
             ctl.on_track(schemas.Track2D(camera="cam1", frame_seq=0, sim_time=now, wall_time=0.0, x=pose.x,
                                          y=pose.y, h=pose.h, theta=0.0, covariance=[0.0] * 16, likelihood=0.9,
                                          status=status))
@@ -129,8 +133,7 @@ def test_no_following_before_the_first_track():
     ctl = _controller(follow_overhead_s=8.0)
     start = _in_front(ctl)
     _take(ctl, 1, 0.0)
-    ctl.on_track3d(schemas.Track3D(frame_seq=0, sim_time=0.0, wall_time=0.0, x=float(start[0]), y=float(start[1]),
-                                   z=0.0, spread=[0.05] * 3, likelihood=0.9, status="tracking"))
+    ctl.on_track3d(_estimate(start, 0.0))
     for k in range(50):
         ctl.cycle(k * DT)
     assert ctl.watchdog == "holding" and ctl.phase == "holding"
@@ -162,8 +165,7 @@ def test_a_silent_tracker_holds_even_with_a_fresh_overhead_estimate():
     while now < t_dead + 2.0:  # only the overhead tracker speaks
         if round((now - t_dead) / DT) % 10 == 0:
             p = where + walk * (now - t_dead)
-            ctl.on_track3d(schemas.Track3D(frame_seq=0, sim_time=now, wall_time=0.0, x=float(p[0]), y=float(p[1]),
-                                           z=0.0, spread=[0.05] * 3, likelihood=0.9, status="tracking"))
+            ctl.on_track3d(_estimate(p, now))
         ctl.cycle(now)
         now += DT
     assert ctl.watchdog == "holding" and ctl.phase == "holding"
