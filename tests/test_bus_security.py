@@ -186,13 +186,18 @@ def test_only_its_controller_moves_the_robot_checked_from_robot_state(router, as
     from .test_sim_service import Consumer
 
     c = Consumer(as_user(commander))
+    # the consumer's acks name the command it sent, so the clock waits each frame for a refused
+    # command until the lockstep timeout: a short one keeps that case quick
     cfg = ServiceConfig(name="sim", kind="sim", studio=studio_cfg, zenoh=ZenohSettings(mode="client", connect=[router]),
                         params={"scenario": "greenwall_walk", "lockstep": True, "frames": 6, "cameras": ["cam1"],
-                                "wait_consumers": ["tester"], "lockstep_timeout_s": 20.0, "truth": False})
+                                "wait_consumers": ["tester"], "lockstep_timeout_s": 20.0 if moves else 2.0,
+                                "truth": False})
     sim_service.main(cfg)
     assert wait_for(lambda: len(c.hashes) == 6, 60.0)
     pans = [s.q[0] for s in c.states if s.robot == "rx160l"]
     assert len(pans) > 20
     moved = max(pans) - min(pans)
+    timeouts = [e for e in c.events if e.kind == "lockstep_timeout"]
     c.close()
     assert (moved > 1e-3) == moves, moved
+    assert bool(timeouts) == (not moves), [e.reason for e in timeouts]  # the refused commands never reached it

@@ -160,6 +160,7 @@ class TrackerApp:
         self._frames_seen = 0
         self._bad_last: dict[str, float] = {}
         self._worker: threading.Thread | None = None
+        self._closed = threading.Event()  # close() ends the worker even while the service runs on
         self._track_pub = svc.publisher(keys.track2d(self.camera))
         self._ack_pub = svc.publisher(keys.lockstep_ack(self.consumer)) if self.lockstep else None
         self._token = None
@@ -209,6 +210,7 @@ class TrackerApp:
 
     def close(self) -> None:
         self.source.stop()
+        self._closed.set()
         with self._mail_lock:
             self._mail_lock.notify_all()
         if self._worker is not None:
@@ -266,7 +268,7 @@ class TrackerApp:
     # ------------------------------------------------------------------ worker
     def _work(self) -> None:
         stop = self.svc.stop
-        while not stop.is_set():
+        while not stop.is_set() and not self._closed.is_set():
             with self._mail_lock:
                 if self._mail is None:
                     self._mail_lock.wait(timeout=0.1)
