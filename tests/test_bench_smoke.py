@@ -31,7 +31,7 @@ TINY = {
     "demo": ["--minutes", "0.25"],
     "real": ["--methods", "ccd_kalman", "static", "--subset", "reporting"],  # on a generated sequence
     "shot_recall": ["--quick", "--pairs", "1", "--trials", "2", "--pybullet-trials", "0"],
-    "console": ["--quick"],
+    "console": ["--loads", "1", "--seconds", "2", "--takes", "2"],
 }
 FULL_STACK = {"closed-loop", "handover", "rundown", "demo", "startup", "api", "console"}
 

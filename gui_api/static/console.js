@@ -20,6 +20,7 @@ const state = {
   tiles: new Map(),      // camera id -> tile
   history: { framing: new Map(), likelihood: new Map() },  // series id -> [[t_s, value]]
   pendingTake: null,     // performance.now() of the take click awaiting its on-air highlight
+  onairEpoch: 0,         // counts on-air states applied from take replies (see pollView)
   lastTakeMs: null,
 };
 window.studioConsole = state;  // for the browser tests and the curious operator
@@ -349,8 +350,15 @@ function applyView(view) {
 async function pollView() {
   for (;;) {
     try {
+      const epoch = state.onairEpoch;
       const r = await fetch(`${API}/console`, { cache: "no-store" });
-      if (r.ok) applyView(await r.json());
+      if (r.ok) {
+        const view = await r.json();
+        // a take's reply that came while this poll was under way is newer than the poll's on-air
+        // state: keep it, or the highlight would jump back to the scene before the take
+        if (state.onairEpoch !== epoch && state.view) view.onair = state.view.onair;
+        applyView(view);
+      }
     } catch (e) {
       notice(`no answer from the API: ${e.message}`);
     }
@@ -451,6 +459,7 @@ async function take(body) {
   state.pendingTake = { t0: performance.now(), fromTake };
   const r = await control("POST", "/onair/take", body, $("#rundown-msg"));
   if (r && r.ok && state.view) {
+    state.onairEpoch += 1;
     state.view.onair = r.data.state;  // the reply carries the new state: highlight now, not at the next poll
     applyOnAir(r.data.state);
   } else {

@@ -141,6 +141,14 @@ def _wait_js(c: Console, expr: str, timeout_s: float, arg=None):
     c.page.wait_for_function(expr, arg=arg, timeout=timeout_s * 1000, polling=100)
 
 
+def _wait_page(c: Console, cond, timeout_s: float, what: str) -> None:
+    """Wait for a condition on the test's side while the page runs (its route handlers included)."""
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < deadline, what
+        c.page.wait_for_timeout(50)
+
+
 def test_1_both_tiles_render_frames(studio, api, console):
     c = console(token=None)
     _wait_js(c, "() => ['cam1', 'cam2'].every(id => +document.querySelector('#tile-' + id)?.dataset.frames > 0)",
@@ -206,6 +214,19 @@ def test_3_take_next_by_click_moves_on_air_and_both_cameras_settle(studio, api, 
     c = console()
     _wait_js(c, "() => document.querySelector('#scenes li.on-air')?.dataset.scene === 'left'", 60)
     assert not c.js("() => document.body.classList.contains('locked')")
+    # a poll under way when the take is clicked: its answer (still 'left') is taken from the API now
+    # and handed to the page only after the take's reply; the polls after it wait until checked
+    held: list = []
+    released = []
+
+    def on_poll(route) -> None:
+        if released:
+            route.continue_()
+        else:
+            held.append((route, None if held else route.fetch()))
+
+    c.page.route("**/api/v1/console", on_poll)
+    _wait_page(c, lambda: held, 30, "no console poll was caught")
     # an observer of the page's own DOM: click time (capturing listener) to the highlight moving
     c.js("""() => { window.__take = {t0: null, t1: null};
         document.addEventListener('click', e => { if (e.target.closest('.take-next')) window.__take.t0 = performance.now(); }, true);
@@ -219,6 +240,15 @@ def test_3_take_next_by_click_moves_on_air_and_both_cameras_settle(studio, api, 
     FIGURES["take_latency_ms"] = latency_ms
     assert 0 <= latency_ms < 5000
     assert c.page.get_attribute("#scenes li.on-air", "data-scene") == "right"
+    route, stale = held[0]
+    assert stale.json()["onair"]["on_air"]["scene_id"] == "left"
+    route.fulfill(response=stale)
+    _wait_page(c, lambda: len(held) > 1, 30, "the page sent no poll after the stale one")  # that one is applied
+    assert c.page.get_attribute("#scenes li.on-air", "data-scene") == "right", "a stale poll undid the take"
+    released.append(True)
+    for route, _ in held[1:]:
+        route.continue_()
+    c.page.unroute("**/api/v1/console")
     assert api.get("/onair").json()["on_air"]["scene_id"] == "right"
     print(f"\ntake latency (click to on-air highlight): {latency_ms:.0f} ms")
     # both cameras settle on the new scene, and the page says so
