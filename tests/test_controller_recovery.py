@@ -437,3 +437,34 @@ def test_a_look_move_ends_where_the_scene_wants_her_with_the_lens_ready():
     u, v = (0.5 * W + f * p[0] / p[2]) / W, (0.5 * H + f * p[1] / p[2]) / H
     assert u == pytest.approx(0.5 * (ROI[0] + ROI[2]), abs=0.02)
     assert v == pytest.approx(0.5 * (ROI[1] + ROI[3]) - 0.5 * TARGET_H, abs=0.02)
+
+
+def test_a_look_at_is_planned_without_touching_the_controller_then_started_dropped_or_replanned():
+    """The real-time service plans a look-at off its lock: planning changes no state; a command that
+    came meanwhile drops the plan; a robot that moved meanwhile gets a plan from where it is."""
+    m = K.model("RX160L")
+    q0 = m.home_q.copy()
+    q0[0], q0[1] = math.radians(150.0), math.radians(20.0)
+    ctl = _parked_controller("rx160l", q0)
+    look = schemas.ControlCommand(robot="rx160l", action="look_at", target=[0.0, 0.0, 1.6])
+    target, q, epoch = ctl.begin_look_at(look)
+    events = list(ctl.pending_events)
+    plan = ctl.plan_look_at(target, q)
+    assert plan is not None and plan.reason == "outside_workspace"
+    assert ctl.recovery is None and ctl.look is None and ctl.pending_events == events
+    # an operator's command while it was planned: the plan is stale
+    ctl.on_control(schemas.ControlCommand(robot="rx160l", action="mode", mode="auto"), 0.0)
+    ctl.finish_look_at(target, plan, q, epoch, 0.0)
+    assert ctl.recovery is None and ctl.look is None
+    assert ctl.pending_events[-1][0] == "look_at" and "dropped" in ctl.pending_events[-1][1]
+    # the robot moved by 2° while it was planned: planned again from where it is
+    target, q, epoch = ctl.begin_look_at(look)
+    plan = ctl.plan_look_at(target, q)
+    ctl.traj.q = ctl.traj.q + np.radians([2.0, 0, 0, 0, 0, 0])
+    ctl.finish_look_at(target, plan, q, epoch, 0.0)
+    assert ctl.recovery is not None
+    assert np.allclose(ctl.recovery.plan.waypoints[0], ctl.traj.q)
+    assert not np.allclose(plan.waypoints[0], ctl.traj.q)
+    # a second look-at while the recovery runs only hands it the new target: nothing to plan
+    assert ctl.begin_look_at(schemas.ControlCommand(robot="rx160l", action="look_at", target=[0.5, 0.0, 1.6])) is None
+    assert np.allclose(ctl.recovery.look_target, [0.5, 0.0, 1.6])

@@ -365,3 +365,46 @@ def test_a_control_loop_that_dies_stops_the_controller_with_an_error(router, mon
     assert result, "the controller kept running after its control loop died"
     assert isinstance(result[0], RuntimeError) and "control loop failed" in str(result[0])
     assert isinstance(result[0].__cause__, ZeroDivisionError)
+
+
+def test_real_time_look_at_is_planned_off_the_lock_so_the_control_loop_goes_on(router, client_factory):
+    """In real time a look-at's plan (a large share of a second of CPU on a busy box) runs on the
+    planner thread without the service's lock, which the 250 Hz control loop takes every cycle;
+    the recovery starts once the plan is done, with its Event."""
+    studio = load_studio()
+    params = {"robot": "rx160l", "lockstep": False, "freed": False}
+    svc = Service(ServiceConfig(name="controller_rx160l", kind="robot_controller", studio=studio, params=params,
+                                zenoh=ZenohSettings(mode="client", connect=[router])), install_signals=False)
+    cs = ControllerService(svc, validate(ControllerParams, params, "test"))
+    user = client_factory()
+    events: list[schemas.Event] = []
+    user.declare_subscriber(keys.event("controller_rx160l"),
+                            lambda s: events.append(schemas.decode(schemas.Event, s.payload.to_bytes())))
+    try:
+        q = cs.ctl.m.home_q.copy()
+        q[0], q[1] = math.radians(150.0), math.radians(20.0)  # parked turned away, outside the box
+        cs._on_state(schemas.RobotState(robot="rx160l", seq=0, sim_time=0.0, wall_time=time.time(), q=q.tolist(),
+                                        qd=[0.0] * 6, flange_pose=[0.0] * 6 + [1.0], camera_pose=[0.0] * 6 + [1.0],
+                                        zoom_hfov_deg=40.0, focus_m=3.5), "")
+        planning, go = threading.Event(), threading.Event()
+        plan = cs.ctl.plan_look_at
+
+        def slow_plan(target, q):
+            planning.set()
+            assert go.wait(10.0)
+            return plan(target, q)
+
+        cs.ctl.plan_look_at = slow_plan
+        user.put(keys.controller_command("rx160l"), schemas.encode(
+            schemas.ControlCommand(robot="rx160l", action="look_at", target=[0.0, 0.0, 1.6])))
+        assert planning.wait(10.0), "the look_at was never planned"
+        assert cs.lock.acquire(timeout=2.0), "planning holds the control loop's lock"
+        cs.lock.release()
+        assert cs.ctl.recovery is None  # nothing starts before its plan is done
+        go.set()
+        assert wait_for(lambda: any(e.kind == "recovery" for e in events), 10.0), [e.reason for e in events]
+        assert cs.ctl.recovery is not None and cs.ctl.recovery.plan.reason == "outside_workspace"
+    finally:
+        svc.stop.set()
+        cs.close()
+        svc.close()

@@ -59,7 +59,12 @@ move (a robot parked turned away from the set), instead of a pan at the balance 
 look move the lens goes to the scene's target height, and a new tracking lock once it is inside
 the box hands over to the framing law. Every look-at aims her head where the scene wants it (half
 the target height above the ROI's centre). A path that cannot be planned falls back to the
-recovery into the box and the pan. A refused command's
+recovery into the box and the pan. In real time a look-at is planned on a worker thread, off the
+control loop's lock (the plan takes a good part of a second of CPU on a busy box, and the 250 Hz
+cycles must go on meanwhile): from the joints at the request; if another command came meanwhile the
+plan is dropped, and if the robot moved meanwhile by more than ``LOOK_REPLAN_DEG`` it is planned
+again from where the robot is. In lockstep it is planned at once (the sim's clock waits anyway).
+A refused command's
 Event carries ``data["code"]`` (safety.SafetyError.code), so the handover can tell a robot that is
 recovering from one that cannot do it.
 
@@ -149,6 +154,8 @@ class ClockRate:
 # × each joint's max acceleration: a recovery brakes into its waypoints this gently (the jerk-limited
 # servo lags a velocity target, so the approach leaves it room)
 RECOVERY_DECEL = 0.25
+# a look-at planned off the lock is planned again when the robot moved more than this meanwhile
+LOOK_REPLAN_DEG = 0.5
 
 
 def _collinear(a: np.ndarray, b: np.ndarray) -> bool:
@@ -254,6 +261,7 @@ class RobotController:
         self.z_ref: float | None = None
         self.look: LookAt | None = None
         self.recovery: Recovery | None = None
+        self.control_epoch = 0  # counts commands other than look_at: a look-at planned before one is stale
         # the presenter's head and shoulders (head top to shoulder line: the tracker's h) from the
         # studio's configured height, for the zoom a look-at prepares
         self.head_shoulder_m = (1.0 - NECK_FRACTION) * studio.presenter.height_m
@@ -410,10 +418,12 @@ class RobotController:
     def on_control(self, c: schemas.ControlCommand, now: float) -> None:
         """Operator or handover command; raises safety.SafetyError / KinematicsError when unusable."""
         if c.action == "look_at":
-            if c.target is None or len(c.target) != 3:
-                raise safety.SafetyError("look_at needs a target [x, y, z] in the world")
-            self._plan_look_at(np.asarray(c.target, float), now)
+            begun = self.begin_look_at(c)
+            if begun is not None:
+                target, q, epoch = begun
+                self.finish_look_at(target, self.plan_look_at(target, q), q, epoch, now)
             return
+        self.control_epoch += 1
         if c.action == "jog" and c.jog:
             self.look = None
             self._end_recovery("cancelled", "cancelled by a jog")
@@ -422,42 +432,73 @@ class RobotController:
             self.look = None
             self._end_recovery("cancelled", f"cancelled by {c.action}")
 
-    def _plan_look_at(self, target_world: np.ndarray, now: float) -> None:
+    # -- look-at: begin (checks), plan (no state changes, may run off the lock), finish ----------
+    def begin_look_at(self, c: schemas.ControlCommand) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """The checks of a look-at that need no planning. None when nothing is left to plan (a
+        recovery under way takes the new target); else (target, the joints to plan from, the
+        command epoch). Raises safety.SafetyError when refused."""
+        if c.target is None or len(c.target) != 3:
+            raise safety.SafetyError("look_at needs a target [x, y, z] in the world")
         if self.sup.estop.active:
             raise safety.SafetyError("look_at refused: e-stop is latched", "estop")
-        presenter_xy = None if self.presenter is None else self.presenter[:2]
+        target = np.asarray(c.target, float)
         if self.recovery is not None:  # on its way back: the newer target follows the recovery
-            self.recovery.look_target = target_world
-            return
-        why = recovery.needs_recovery(self.guard, self.traj.q, presenter_xy)
-        plan = self._plan_look_move(target_world, presenter_xy, why)
-        look_move = plan is not None  # its end pose is the checked look pose
-        if plan is None and why is not None:
+            self.recovery.look_target = target
+            return None
+        return target, self.traj.q.copy(), self.control_epoch
+
+    def plan_look_at(self, target_world: np.ndarray, q: np.ndarray) -> recovery.RecoveryPlan | None:
+        """The joint-space move a look-at from joints ``q`` starts with (a look move or a recovery),
+        or None for the look-at's pan alone. Changes no state, so it may run off the service's lock.
+        Raises safety.SafetyError when the look-at is refused."""
+        presenter = self.presenter
+        presenter_xy = None if presenter is None else presenter[:2]
+        why = recovery.needs_recovery(self.guard, q, presenter_xy)
+        plan = self._plan_look_move(target_world, presenter_xy, why, q)
+        if plan is not None:  # its end pose is the checked look pose
+            return plan
+        if why is not None:
             try:
-                plan = self._plan_recovery(presenter_xy, self.params.recovery_stop)
+                plan = self._plan_recovery(presenter_xy, self.params.recovery_stop, q)
                 if self._look_at_goal(target_world, plan.target, presenter_xy) and self.params.recovery_stop != "home":
-                    plan = self._plan_recovery(presenter_xy, "home")  # the look-at needs more than "inside"
+                    plan = self._plan_recovery(presenter_xy, "home", q)  # the look-at needs more than "inside"
             except recovery.RecoveryError as exc:
                 raise safety.SafetyError(f"look_at refused: {exc}", why) from None
-        if not look_move:
-            start = self.traj.q if plan is None else plan.target
-            code = self._look_at_goal(target_world, start, presenter_xy)
-            if code:
-                raise safety.SafetyError("look_at refused: the pose would " + (
-                    "enter the keep-out zone" if code == "keepout" else "leave the workspace"), code)
+        code = self._look_at_goal(target_world, q if plan is None else plan.target, presenter_xy)
+        if code:
+            raise safety.SafetyError("look_at refused: the pose would " + (
+                "enter the keep-out zone" if code == "keepout" else "leave the workspace"), code)
+        return plan
+
+    def finish_look_at(self, target_world: np.ndarray, plan: recovery.RecoveryPlan | None, q_planned: np.ndarray,
+                       epoch: int, now: float) -> None:
+        """Start a look-at planned (:meth:`plan_look_at`) from ``q_planned`` at command epoch
+        ``epoch``: dropped when another command came since, planned again when the robot has moved
+        more than ``LOOK_REPLAN_DEG`` since. Raises safety.SafetyError when refused."""
+        if self.control_epoch != epoch:
+            self.pending_events.append(("look_at", f"look at {self._target_text(target_world)} dropped: "
+                                        "another command came while it was planned"))
+            return
+        if self.sup.estop.active:
+            raise safety.SafetyError("look_at refused: e-stop is latched", "estop")
+        if self.recovery is not None:
+            self.recovery.look_target = target_world
+            return
+        if np.max(np.abs(self.traj.q - q_planned)) > math.radians(LOOK_REPLAN_DEG):
+            plan = self.plan_look_at(target_world, self.traj.q.copy())
         if plan is not None:
             self._start_recovery(plan, now, target_world)
             return
         self.look = LookAt(now + self.params.look_at_timeout_s, target_world, now)
         self.pending_events.append(("look_at", f"turning to look at {target_world.round(2).tolist()}"))
 
-    def _plan_look_move(self, target_world: np.ndarray, presenter_xy, why: str | None) -> recovery.RecoveryPlan | None:
-        """The joint-space move to a pose that looks at ``target_world`` (module docstring), for a
-        robot outside the box (``why``) or a turn of more than ``look_move_deg``; None: not wanted,
-        or no look pose / path that passes the checks (the caller falls back)."""
+    def _plan_look_move(self, target_world: np.ndarray, presenter_xy, why: str | None,
+                        q: np.ndarray) -> recovery.RecoveryPlan | None:
+        """The joint-space move from ``q`` to a pose that looks at ``target_world`` (module
+        docstring), for a robot outside the box (``why``) or a turn of more than ``look_move_deg``;
+        None: not wanted, or no look pose / path that passes the checks (the caller falls back)."""
         if not self.params.look_move:
             return None
-        q = self.traj.q
         T_cam = self.base_T @ K.fk(self.m, q)["camera_optical"]
         e_az, e_el = self._look_error(T_cam, target_world)
         if why is None and math.hypot(e_az, e_el) <= math.radians(self.params.look_move_deg):
@@ -588,8 +629,8 @@ class RobotController:
         return "keepout" if ko < 0 else ("outside_workspace" if ws < 0 else "")
 
     # -- recovery of a parked robot (recovery.py) ----------------------------------
-    def _plan_recovery(self, presenter_xy, stop: str) -> recovery.RecoveryPlan:
-        return recovery.plan_recovery(self.guard, self.traj.q, presenter_xy,
+    def _plan_recovery(self, presenter_xy, stop: str, q: np.ndarray) -> recovery.RecoveryPlan:
+        return recovery.plan_recovery(self.guard, q, presenter_xy,
                                       self.params.recovery_speed_fraction * self.mapper.speed_cap,
                                       stop=stop, margin_m=self.params.recovery_margin_m)  # type: ignore[arg-type]
 
@@ -961,6 +1002,10 @@ class ControllerService:
         self.frame_mail: schemas.Frame | None = None
         self.frame_cv = threading.Condition()
         self.recall_worker: threading.Thread | None = None
+        # real time: the newest look_at for the planner thread (one slot, keep-latest)
+        self.look_mail: schemas.ControlCommand | None = None
+        self.look_cv = threading.Condition()
+        self.look_worker: threading.Thread | None = None
         self.ctl.load_shot = self._load_shot
         if self.lockstep:
             svc.declare_token(keys.lockstep_consumer(svc.name))
@@ -1113,18 +1158,60 @@ class ControllerService:
                 self.ctl.schedule(c, self._latency_of(c.source_frame_wall, "look_at_latency_ms"), c.source_sim_time)
                 self.svc.gauges["tracks_late"] = float(self.ctl.late_inputs)
             return
+        if c.action == "look_at" and not self.lockstep:
+            self._post_look_at(c)
+            return
         with self.lock:
             try:
                 self.ctl.on_control(c, self.sim_now)
             except (safety.SafetyError, K.KinematicsError) as exc:
-                self.svc.event("refused", f"{c.action}: {exc}", robot=self.robot.id,
-                               sim_time=self.sim_now, data={"code": getattr(exc, "code", "invalid")})
+                self._refused(c, exc)
                 return
             if c.action == "estop":
                 # brake at once, not at the next cycle: the e-stop must act within 100 ms
                 self.svc.counters["estops"] += 1
         if c.action == "estop":
             self.driver.estop()
+        self._flush_events()
+        self._publish_state(force=True)
+
+    def _refused(self, c: schemas.ControlCommand, exc: Exception) -> None:
+        self.svc.event("refused", f"{c.action}: {exc}", robot=self.robot.id,
+                       sim_time=self.sim_now, data={"code": getattr(exc, "code", "invalid")})
+
+    def _post_look_at(self, c: schemas.ControlCommand) -> None:
+        """A real-time look_at into the planner's one-slot mailbox (a newer one replaces it)."""
+        with self.look_cv:
+            if self.look_mail is not None:
+                self.svc.counters["look_at_superseded"] += 1
+            self.look_mail = c
+            self.look_cv.notify()
+            if self.look_worker is None:
+                self.look_worker = threading.Thread(target=self._look_work, name="look-at", daemon=True)
+                self.look_worker.start()
+
+    def _look_work(self) -> None:
+        while not self.svc.stop.is_set():
+            with self.look_cv:
+                if self.look_mail is None:
+                    self.look_cv.wait(0.2)
+                c, self.look_mail = self.look_mail, None
+            if c is not None:
+                self._look_at_step(c)
+
+    def _look_at_step(self, c: schemas.ControlCommand) -> None:
+        """Plan one look_at outside the lock (the control loop cycles on meanwhile), start it under it."""
+        try:
+            with self.lock:
+                begun = self.ctl.begin_look_at(c)
+            if begun is not None:
+                target, q, epoch = begun
+                plan = self.ctl.plan_look_at(target, q)
+                with self.lock:
+                    self.ctl.finish_look_at(target, plan, q, epoch, self._now())
+        except (safety.SafetyError, K.KinematicsError) as exc:
+            self._refused(c, exc)
+            return
         self._flush_events()
         self._publish_state(force=True)
 
@@ -1268,10 +1355,12 @@ class ControllerService:
             last_frame = k
 
     def close(self) -> None:
-        with self.frame_cv:
-            self.frame_cv.notify_all()
-        if self.recall_worker is not None:
-            self.recall_worker.join(timeout=5.0)
+        for cv in (self.frame_cv, self.look_cv):
+            with cv:
+                cv.notify_all()
+        for worker in (self.recall_worker, self.look_worker):
+            if worker is not None:
+                worker.join(timeout=5.0)
         self.driver.close()
         if self.udp is not None:
             self.udp.close()
