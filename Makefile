@@ -21,9 +21,16 @@ demo: $(STAMP)
 
 ## Set up and run every test (unit, integration with real Zenoh sessions, system with real processes).
 ## Two workers, one test file each at a time (most tests wait on real processes and sockets, not
-## the CPU); the schemathesis file runs alone after them, its case counts are per process.
+## the CPU); beside them, in its own process, the schemathesis file (its case counts are per
+## process, so it is not split over workers). Each part's output is printed when it ends.
 test: $(STAMP)
+	$(MAKE) --no-print-directory -j2 --output-sync=target test-files test-schemathesis
+
+.PHONY: test-files test-schemathesis
+test-files: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile --ignore=tests/test_api_schemathesis.py $(PYTEST_ARGS)
+
+test-schemathesis: $(STAMP)
 	$(BIN)/python -m pytest -q tests/test_api_schemathesis.py $(PYTEST_ARGS)
 
 ## Unit and integration tiers only (no rendering-heavy or full-stack tests).

@@ -19,10 +19,13 @@ from .conftest import Collect, wait_for
 START = (0.4, -0.2)
 
 
-def _record(tmp_path, cams, n=50, still=10):
+def _record(tmp_path, cams, n=70, still=30):
     studio = SyntheticStudio(cams, seed=3)
     path = []
-    for k in range(n):  # at the mark (where the reference is learnt), then out and back: no jump at the loop
+    # at the mark for the first 6 s (the reference is learnt from the first pair the service takes,
+    # which on a loaded box comes seconds after the source started), then out and back: no jump at
+    # the loop
+    for k in range(n):
         m = max(0, min(k - still, n - k))
         pos = np.array(START) + m * np.array([0.012, 0.006])
         path.append(pos)
