@@ -220,12 +220,18 @@ class CCDKalman:
         self.spec, self.sup, self.t = spec, Supervisor(st), 0.0
 
     def init(self, frame, box) -> None:
-        self.sup.init_box(np.ascontiguousarray(frame[:, :, ::-1]), box, self.spec.box, self.t)
+        self.sup.init_box(_rgb(frame), box, self.spec.box, self.t)
 
     def update(self, frame) -> Step:
         self.t += 1.0 / self.spec.fps
-        out = self.sup.step(np.ascontiguousarray(frame[:, :, ::-1]), self.t)
+        out = self.sup.step(_rgb(frame), self.t)
         return Step(out.head, out.status, out.fitted)
+
+
+def _rgb(frame: np.ndarray) -> np.ndarray:
+    """The bench's BGR frame as the RGB image the service gets from the bus. OpenCV's conversion:
+    it runs inside the timed update, and numpy's reversed-channel copy costs a third of a fit."""
+    return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
 
 
 def _ccd_kalman(spec: Spec):
@@ -261,13 +267,13 @@ class CueMethod:
         from services.person_tracker.supervisor import box_to_pose
 
         self.trk.init(box_to_pose(box, self.spec.box), self.t)
-        self.trk.step(np.ascontiguousarray(frame[:, :, ::-1]), self.t)  # the cues learn the person
+        self.trk.step(_rgb(frame), self.t)  # the cues learn the person
 
     def update(self, frame) -> Step:
         from services.person_tracker.supervisor import head_point
 
         self.t += 1.0 / self.spec.fps
-        est = self.trk.step(np.ascontiguousarray(frame[:, :, ::-1]), self.t)
+        est = self.trk.step(_rgb(frame), self.t)
         return Step(head_point(est.pose), est.status, True)
 
 
@@ -552,7 +558,7 @@ def detection_rows(seq: Sequence, entry: dict, step: int) -> list[dict]:
         for k in range(0, len(seq.frames), step):
             if not np.all(np.isfinite(seq.truth[k])):
                 continue
-            img = np.ascontiguousarray(read_frame(seq.frames[k], seq.upscale)[:, :, ::-1])
+            img = _rgb(read_frame(seq.frames[k], seq.upscale))
             t0 = time.thread_time()
             found = det.detect(img, kinds)
             times.append(time.thread_time() - t0)
