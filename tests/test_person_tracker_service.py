@@ -289,3 +289,47 @@ def test_a_bad_init_turn_names_its_key():
 
     with pytest.raises(ConfigError, match=r"services\[tracker_cam1\]\.params: init_turns\[1\]"):
         validate(Params, {"camera": "cam1", "init_turns": [0.0, 1.5]}, "services[tracker_cam1].params")
+
+
+def test_the_disparity_cue_reads_the_overhead_estimate_through_the_robots_camera(tracker_app, studio_cfg):
+    """method voting: the service subscribes to the overhead's Track3D and the robot's camera pose;
+    each frame's disparity input is the newest estimate from before the frame, seen from the pose
+    nearest the frame with the frame's zoom, projected with the studio's configured presenter
+    height — and it reaches the fused tracker."""
+    from middleware.schemas import RobotState, Track3D
+    from services.handover.projection import project_presenter
+    from services.person_tracker.cues import DisparityCue
+
+    _, app = tracker_app(method="voting", lockstep=False)
+    assert app.uses_overhead and app.robot == "rx160l"
+    W, H, fx = 640, 480, 700.0
+    # the camera 4 m in front of the set centre at 1.6 m, looking at it (optical x right = world x,
+    # y down = −z, z forward = +y): a rotation of −90° about x
+    pose = [0.0, -4.0, 1.6, -np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)]
+    for k in range(6):  # robot states every 20 ms
+        app._on_state(RobotState(robot="rx160l", seq=k, sim_time=0.02 * k, wall_time=0.0, q=[0.0] * 6, qd=[0.0] * 6,
+                                 flange_pose=[0.0] * 6 + [1.0], camera_pose=pose, zoom_hfov_deg=50.0, focus_m=4.0), "")
+    est = dict(x=0.3, y=0.0, z=0.0, spread=[0.03, 0.04, 0.0], likelihood=0.9, status="tracking")
+    app._on_track3d(Track3D(frame_seq=1, sim_time=0.04, wall_time=0.0, **est), "")
+    app._on_track3d(Track3D(frame_seq=2, sim_time=0.08, wall_time=0.0, **est | {"x": 9.0}), "")  # the frame's own: not yet
+    app._on_track3d(Track3D(frame_seq=3, sim_time=0.05, wall_time=0.0, x=float("nan"), y=0.0, z=0.0,
+                            spread=[0.1] * 3, likelihood=0.5, status="tracking"), "")
+    assert app.svc.counters["track3d_bad"] == 1
+    frame = Frame(camera="cam1", seq=2, sim_time=0.08, wall_time=0.0, width=W, height=H, pixel_format="rgb8",
+                  fx=fx, fy=fx, cx=W / 2, cy=H / 2, renderer="test", pixels=bytes(W * H * 3))
+    ov = app.overhead_context(frame)["overhead"]
+    assert ov.position == (0.3, 0.0, 0.0) and ov.age_s == pytest.approx(0.04) and ov.spread_m == pytest.approx(0.05)
+    assert ov.hfov_deg == pytest.approx(np.degrees(2 * np.arctan(W / 2 / fx)))
+    assert ov.world_T_optical[:3, 2] == pytest.approx([0.0, 1.0, 0.0])  # looking along +y
+    cue = next(c for c in app.tracker.cues.cues if isinstance(c, DisparityCue))
+    assert cue.height_m == studio_cfg.presenter.height_m
+    got = cue.project(ov, W, H)
+    want = project_presenter(ov.world_T_optical, ov.hfov_deg, W, H, ov.position, studio_cfg.presenter.height_m)
+    assert got is not None and (got.x, got.y, got.h) == pytest.approx((want.x, want.y, want.h))
+    assert got.x > W / 2  # she stands 0.3 m to the camera's right
+    # and process() hands it to the fused tracker
+    seen = []
+    step = app.tracker.step
+    app.tracker.step = lambda image, t, view=None, context=None: (seen.append(context), step(image, t, view, context))[1]
+    app.process(frame)
+    assert seen and seen[0]["overhead"].position == (0.3, 0.0, 0.0)

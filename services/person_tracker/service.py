@@ -17,6 +17,12 @@ Wraps the pure :class:`~services.person_tracker.tracker.PersonTracker` with Zeno
   nearest the frame's sim_time within ``state_max_age_s``) go into the tracker's prediction
   (kalman.camera_homography), so a fast pan or zoom does not throw the contour off the presenter.
   Without a fresh state for a frame the camera's rotation is taken as unchanged until one comes.
+* the disparity cue (a ``method`` other than ``ccd`` whose ``cues.use`` has ``disparity``): the
+  overhead tracker's newest ``Track3D`` (``keys.TRACK3D``) from before the frame's sim_time, seen
+  with this robot's reported camera pose (the state nearest the frame, as above) and the frame's
+  zoom, projected with the studio's configured presenter height (``presenter.height_m``). Only
+  estimates older than the frame are used, so that in lockstep the cue reads the previous
+  frames' estimate whatever the order the bus delivers them in; none fresh: the cue abstains.
 
 Frames are processed on one worker thread from a one-slot mailbox (keep-latest: when tracking
 falls behind a real-time stream, the older frame is dropped and counted, never queued).
@@ -29,6 +35,7 @@ import logging
 import threading
 import time
 from collections import deque
+from dataclasses import replace
 from typing import Annotated, Any, Literal
 
 import cv2
@@ -37,7 +44,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from middleware import keys
 from middleware.config import ConfigError, validate
-from middleware.schemas import Frame, LockstepAck, RobotState, Track2D, TrackerCommand
+from middleware.schemas import Frame, LockstepAck, RobotState, Track2D, Track3D, TrackerCommand
 from middleware.service import Service, ServiceConfig, run_main
 
 from .ccd import ccd_fit, ccd_likelihood
@@ -48,6 +55,7 @@ from .omega import OmegaProportions
 from .sources import FrameSource, make_source
 from .supervisor import Supervisor, SupervisorSettings
 from .cues.config import METHOD_NAMES, CueParams
+from .cues.disparity import OverheadView
 from .cues.methods import make_tracker
 from .tracker import PersonTracker, TrackerSettings
 
@@ -113,13 +121,16 @@ class TrackerApp:
                                   f"camera {params.camera!r}; give width and height explicitly") from None
         self.expected = (int(width), int(height))
         self.robot = params.robot
-        if self.robot is None and params.ego_motion:
+        # the disparity cue reads the overhead estimate through this robot's camera pose
+        self.uses_overhead = params.method != "ccd" and "disparity" in params.cues.use
+        if self.robot is None and (params.ego_motion or self.uses_overhead):
             try:
                 self.robot = studio.robot_for_camera(params.camera).id
             except KeyError:  # a camera on no robot (a file, a fixed camera): no ego-motion input
                 self.robot = None
         self._states: deque[tuple[float, list[float]]] = deque(maxlen=256)  # (sim_time, camera_pose)
         self._states_lock = threading.Lock()
+        self._track3d: deque[Track3D] = deque(maxlen=16)  # the overhead's newest estimates (disparity)
         self.lockstep = studio.sim.lockstep if params.lockstep is None else params.lockstep
         self.consumer = params.consumer or svc.name
         cv2.setNumThreads(params.threads)
@@ -139,6 +150,9 @@ class TrackerApp:
         if params.method != "ccd":
             try:
                 cue_settings, fused = params.cues.settings()
+                if self.uses_overhead:  # the presenter's height as the studio is told it
+                    told = {"height_m": pres.height_m, **cue_settings.cue_params.get("disparity", {})}
+                    cue_settings = replace(cue_settings, cue_params={**cue_settings.cue_params, "disparity": told})
                 trk = make_tracker(params.method, settings, self.supervisor.proportions, cue_settings, fused=fused)
             except ValueError as exc:
                 raise ConfigError(f"invalid config services[{svc.name}].params.cues: {exc}") from None
@@ -200,8 +214,10 @@ class TrackerApp:
     def start(self) -> None:
         self.warm_up()
         self.svc.subscribe(keys.tracker_command(self.camera), TrackerCommand, self._on_command)
-        if self.p.ego_motion and self.robot is not None:
+        if (self.p.ego_motion or self.uses_overhead) and self.robot is not None:
             self.svc.subscribe(keys.robot_state(self.robot), RobotState, self._on_state)
+        if self.uses_overhead:
+            self.svc.subscribe(keys.TRACK3D, Track3D, self._on_track3d)
         self._worker = threading.Thread(target=self._work, name=f"tracker-{self.camera}", daemon=True)
         self._worker.start()
         self.source.start(self._on_frame)
@@ -234,19 +250,51 @@ class TrackerApp:
         with self._states_lock:
             self._states.append((float(st.sim_time), list(st.camera_pose)))
 
-    def camera_rotation(self, sim_time: float) -> np.ndarray | None:
-        """World-from-camera_optical rotation of the state nearest ``sim_time`` (None: none fresh)."""
+    def _on_track3d(self, tr: Track3D, _key: str) -> None:
+        if not (np.all(np.isfinite([tr.x, tr.y, tr.z, tr.sim_time])) and len(tr.spread) >= 2
+                and np.all(np.isfinite(tr.spread))):
+            self.svc.counters["track3d_bad"] += 1
+            return
+        with self._states_lock:
+            self._track3d.append(tr)
+
+    def _pose_near(self, sim_time: float) -> list[float] | None:
+        """The camera pose (x, y, z, qx, qy, qz, qw) of the state nearest ``sim_time`` (None: none fresh)."""
         with self._states_lock:
             if not self._states:
                 return None
             t, pose = min(self._states, key=lambda s: abs(s[0] - sim_time))
-        if abs(t - sim_time) > self.p.state_max_age_s:
+        return pose if abs(t - sim_time) <= self.p.state_max_age_s else None
+
+    def camera_rotation(self, sim_time: float) -> np.ndarray | None:
+        """World-from-camera_optical rotation of the state nearest ``sim_time`` (None: none fresh)."""
+        pose = self._pose_near(sim_time)
+        if pose is None:
             return None
         try:
             return quat_matrix(pose[3:])
         except ValueError:
             self.svc.counters["robot_states_bad"] += 1
             return None
+
+    def overhead_context(self, frame: Frame) -> dict | None:
+        """The disparity cue's input for ``frame`` (module docstring); None when it has none."""
+        t = float(frame.sim_time)
+        with self._states_lock:
+            older = [tr for tr in self._track3d if tr.sim_time < t - 1e-6]
+        pose = self._pose_near(t)
+        if not older or pose is None:
+            return None
+        tr = max(older, key=lambda m: m.sim_time)
+        try:
+            T = OverheadView.camera_matrix(pose)
+        except ValueError:
+            self.svc.counters["robot_states_bad"] += 1
+            return None
+        hfov = float(np.degrees(2.0 * np.arctan(0.5 * frame.width / frame.fx)))
+        return {"overhead": OverheadView(position=(tr.x, tr.y, tr.z), spread_m=float(np.hypot(*tr.spread[:2])),
+                                         age_s=t - tr.sim_time, status=tr.status, world_T_optical=T,
+                                         hfov_deg=hfov)}
 
     def view(self, frame: Frame) -> CameraView | None:
         """What is known of the camera of ``frame``: its intrinsics and, if reported, its rotation."""
@@ -390,14 +438,15 @@ class TrackerApp:
             elif self._redetect_left == 0:
                 self.svc.event("redetect_failed", f"no frontal face in {self.p.redetect_frames} frames",
                                camera=self.camera)
+        context = self.overhead_context(frame) if self.uses_overhead else None
         # the supervisor re-detects by itself while initializing or lost (auto_redetect)
         if self.supervisor.tracker is self.tracker:
-            out = self.supervisor.step(image, t, view)
+            out = self.supervisor.step(image, t, view, context)
             for kind, reason, data in out.events:
                 self.svc.event(kind, reason, camera=self.camera, data=data)
             est, status = out.estimate, out.status
         else:  # voting / fuzzy: the fused cues alone (face re-detection as above)
-            est = self.tracker.step(image, t, view)
+            est = self.tracker.step(image, t, view, context)
             status = est.status
         vel = est.velocity
         track = Track2D(camera=self.camera, frame_seq=frame.seq, sim_time=frame.sim_time,

@@ -290,8 +290,9 @@ class Supervisor:
                                       "shoulder_x": float(chosen[0].shoulder_profile[-1][0])}))
         trk.init(best, t)
 
-    def step(self, image: np.ndarray, t: float, view=None) -> SupervisedEstimate:
-        """Track one RGB frame; re-detect and re-initialize by itself while lost."""
+    def step(self, image: np.ndarray, t: float, view=None, context: dict | None = None) -> SupervisedEstimate:
+        """Track one RGB frame; re-detect and re-initialize by itself while lost. ``context`` (the
+        overhead view of the disparity cue) goes to a tracker that fuses cues."""
         st = self.settings
         self._frame += 1
         trk = self.tracker
@@ -307,7 +308,7 @@ class Supervisor:
         if self._pending_scales and trk.filter.initialized:
             self._learn_at_init(image, t)
         self._pending_scales = False
-        est = trk.step(image, t, view)
+        est = trk.step(image, t, view) if context is None else trk.step(image, t, view, context)
         status = est.status
         if status == "tracking" and trk._refused >= st.coast_max_frames:
             status = "lost"
