@@ -507,15 +507,20 @@ class RobotController:
         goals = [g for g in (self._look_pose(target_world, seed) for seed in self._look_seeds(q, e_az)) if g is not None]
         goals += [g for g in (self._look_pose(target_world, s) for s in
                               (self._shared_turn(q, g) for g in list(goals)) if s is not None) if g is not None]
-        for goal in goals:
+        slow = self.params.recovery_speed_fraction * self.mapper.speed_cap
+        fast = self.params.look_move_speed_fraction * self.mapper.speed_cap
+        # no path to a goal is quicker than its largest joint turn at the faster speed: the goals in
+        # the order of that bound, and one that cannot beat the best so far is not planned
+        bound = [float(np.max(np.abs(g - q) / np.maximum(slow, fast))) for g in goals]
+        for lower, goal in sorted(zip(bound, goals), key=lambda b: b[0]):
+            if best is not None and lower >= best.duration_s:
+                break
             ko, ws = self.guard.check(goal, presenter_xy)
             if ko < 0 or ws < self.params.recovery_margin_m:
                 continue
             try:
-                plan = recovery.plan_recovery(
-                    self.guard, q, presenter_xy, self.params.recovery_speed_fraction * self.mapper.speed_cap,
-                    stop="home", margin_m=self.params.recovery_margin_m, target=goal,
-                    look_speed=self.params.look_move_speed_fraction * self.mapper.speed_cap)
+                plan = recovery.plan_recovery(self.guard, q, presenter_xy, slow, stop="home",
+                                              margin_m=self.params.recovery_margin_m, target=goal, look_speed=fast)
             except recovery.RecoveryError:
                 continue
             if best is None or plan.duration_s < best.duration_s:
