@@ -60,8 +60,8 @@ look move the lens goes to the scene's target height, and a new tracking lock on
 the box hands over to the framing law. Every look-at aims her head where the scene wants it (half
 the target height above the ROI's centre). A path that cannot be planned falls back to the
 recovery into the box and the pan. In real time a look-at is planned on a worker thread, off the
-control loop's lock (the plan takes a good part of a second of CPU on a busy box, and the 250 Hz
-cycles must go on meanwhile): from the joints at the request; if another command came meanwhile the
+control loop's lock (its inverse kinematics and path checks take many 4 ms cycles, and the
+250 Hz cycles must go on meanwhile): from the joints at the request; if another command came meanwhile the
 plan is dropped, and if the robot moved meanwhile by more than ``LOOK_REPLAN_DEG`` it is planned
 again from where the robot is. In lockstep it is planned at once (the sim's clock waits anyway).
 A refused command's
