@@ -59,6 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--free-from", type=int, default=None)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--ego-motion", action="store_true", help="feed the robot's camera rotation too")
+    ap.add_argument("--scenario", default=None,
+                    help="a closed-loop dump's scenario: the presenter's omega from the bench's perturbed studio")
     a = ap.parse_args(argv)
     from middleware.config import load_studio
     from services.person_tracker.ccd import ccd_likelihood
@@ -74,12 +76,25 @@ def main(argv: list[str] | None = None) -> int:
     d = pickle.loads(a.dump.read_bytes())
     folder = a.frames_dir / cam
     studio = load_studio()
-    trk = PersonTracker(settings, OmegaProportions.from_presenter(studio.presenter.build))
+    build = studio.presenter.build
+    if a.scenario is not None:  # the closed-loop bench's studio: the services are told a perturbed one
+        import tempfile
+
+        from bench.closed_loop import loop_params, studio_setup
+        from bench.harness import PERTURB_DEFAULT, StudioRun
+        from middleware.config import DEFAULT_STUDIO
+
+        tmp = Path(tempfile.mkdtemp(prefix="replay-"))
+        robots, services, _, overrides, sc = studio_setup(DEFAULT_STUDIO, tmp, a.scenario)
+        build = StudioRun(services=services, lockstep=True, scenario=sc, frames=1,
+                          params=loop_params(sc, tmp / "rundown.yaml", "zero", robots), base_config=DEFAULT_STUDIO,
+                          studio_overrides=overrides, perturb=PERTURB_DEFAULT).studio.presenter.build
+    trk = PersonTracker(settings, OmegaProportions.from_presenter(build))
     heads = {j["seq"]: j for j in map(json.loads, (folder / "frames.jsonl").read_text().splitlines())}
     truth = {r.msg.frame_seq: r.msg for r in d["truth_camera"][cam]}
     recs = sorted(d["track2d"][cam], key=lambda r: r.msg.frame_seq)
     tracks = {r.msg.frame_seq: r for r in recs}
-    inits = {}  # frame -> pose: the first track published after the tracker's reinit event
+    inits = {}  # frame -> (pose, search): the first track published after the tracker's reinit event
     cmds = sorted((r for r in d.get("tracker_command", {}).get(cam, []) if r.msg.action == "init"), key=lambda r: r.wall)
     for e in sorted((r for r in d["events"] if r.msg.source == f"tracker_{cam}" and r.msg.kind == "reinit"),
                     key=lambda r: r.wall):
@@ -87,7 +102,9 @@ def main(argv: list[str] | None = None) -> int:
         near = [c for c in cmds if abs(c.wall - e.wall) < 1.0]
         theta = min(near, key=lambda c: abs(c.wall - e.wall)).msg.theta if near else None
         if k is not None and "x" in e.msg.data:
-            inits[k] = np.array([e.msg.data["x"], e.msg.data["y"], e.msg.data["h"], theta or 0.0])
+            # the handover's init is a projection from the overhead: the first fit searches (service.py)
+            inits[k] = (np.array([e.msg.data["x"], e.msg.data["y"], e.msg.data["h"], theta or 0.0]),
+                        "handover" in e.msg.reason)
     robot = studio.robot_for_camera(cam).id
     states = sorted((r.msg.sim_time, r.msg.camera_pose) for r in d["robot_state"].get(robot, []))
 
@@ -105,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         rec = tracks.get(k)
         free = a.free_from is not None and k >= a.free_from
         if k in inits and not free:
-            trk.init(inits[k], t, view=view)
+            trk.init(inits[k][0], t, view=view, search=inits[k][1])
         if rec is not None and not free:
             if rec.msg.status == "stopped" and trk.running:
                 trk.stop()
