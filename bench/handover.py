@@ -72,6 +72,7 @@ import numpy as np
 import yaml
 
 from bench import common
+from bench import handover_lookalike as hl
 from bench.closed_loop import (LOOP_SERVICES, ROBOTS, _renderer, camera_scene, height_ok, inside, loop_params,
                                run_studio, truth_series, write_rundown)
 from bench.harness import StudioRun, add_exact_flag, perturb_of
@@ -86,9 +87,11 @@ EARLY_FRAMES = 25  # a loss declared up to 1 s before the truth onset counts as 
 RANDOM_SPREAD_DEG = (50.0, 20.0, 20.0, 45.0, 30.0, 45.0)
 # (scenario, default frames, quick frames): spans that hold the scenario's loss and return events
 SCENARIOS = (("partial_occlusion", 275, 175), ("leave_and_return", 475, 150),
-             ("distractor_crossing", 475, 125), ("startup_random", 175, 100), ("startup_parked", 225, 150))
+             ("distractor_crossing", 475, 125), ("startup_random", 175, 100), ("startup_parked", 225, 150),
+             ("lookalike", None, None))
 DEFAULT_SCENARIOS = ("partial_occlusion", "leave_and_return", "distractor_crossing", "startup_random")
 STARTUP_SCENARIOS = ("startup_random", "startup_parked")
+FAMILIES = ("startup_parked", "lookalike")  # one generated run per seed (--seeds)
 # the parked-pose family: joint 1 this far from home (either side), the other joints within this of home
 PARKED_J1_DEG = (120.0, 180.0)
 PARKED_SPREAD_DEG = (0.0, 30.0, 30.0, 45.0, 30.0, 45.0)
@@ -378,8 +381,8 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"of {', '.join(s for s, _, _ in SCENARIOS)} (default: all but startup_parked)")
     ap.add_argument("--seed", type=int, default=3, help="seed of the random start-up poses")
     ap.add_argument("--seeds", type=seed_list, default=seed_list("100000-100019"),
-                    help="startup_parked: one run per seed, e.g. 0-4 (tuning set) or 100000-100019 "
-                         "(reporting set, the default); robot_sim.generate's sets")
+                    help="startup_parked and lookalike: one run per seed, e.g. 0-4 (tuning set) or "
+                         "100000-100019 (reporting set, the default); robot_sim.generate's sets")
     ap.add_argument("--out", type=Path, default=common.RESULTS)
     ap.add_argument("--wall-budget-s", type=float, default=900.0, help="per scenario run")
     ap.add_argument("--dump", type=Path, default=None, help="also pickle each run's recording here (diagnosis)")
@@ -395,30 +398,34 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         ap.error(str(exc))
     spans = {s: (args.frames or (q if args.quick else d)) for s, d, q in SCENARIOS}
-    runs_of = {s: (len(args.seeds) if s == "startup_parked" else 1) for s in spans}
-    total = sum(spans[s] * runs_of[s] for s in args.scenarios if s in spans)
+    runs_of = {s: (len(args.seeds) if s in FAMILIES else 1) for s in spans}
+    # the look-alike family's span follows each seed's crossings: about 50 s
+    total = sum((spans[s] or 1250) * runs_of[s] for s in args.scenarios if s in spans)
     print(f"handover: {len(args.scenarios)} scenario(s), {total} lockstep frames; about "
           f"{total * FRAME_WALL_S / 60:.0f} min on the 2-core box (+ ~20 s start-up per scenario)",
           file=sys.stderr, flush=True)
     for scenario in args.scenarios:
         if scenario not in spans:
             ap.error(f"unknown scenario {scenario!r}; known: {', '.join(spans)}")
-    rows, parked, info, renderer, reruns = [], [], {}, None, []
+    rows, parked, lookalike, info, renderer, reruns = [], [], [], {}, None, []
     with tempfile.TemporaryDirectory(prefix="bench-handover-") as tmpd:
         tmp = Path(tmpd)
         rd = centre_rundown(tmp / "rundown.yaml")
         for scenario in args.scenarios:
-            for seed in (args.seeds if scenario == "startup_parked" else [None]):
+            for seed in (args.seeds if scenario in FAMILIES else [None]):
                 name = scenario if seed is None else f"{scenario}_{seed}"
                 if scenario == "startup_random":
                     path = str(random_pose_scenario(tmp / "startup_random.yaml", args.seed))
                 elif scenario == "startup_parked":
                     path = str(parked_pose_scenario(tmp / f"{name}.yaml", seed))
+                elif scenario == "lookalike":
+                    path = str(hl.scenario(tmp / f"{name}.yaml", seed))
                 else:
                     path = scenario
+                frames = spans[scenario] or lookalike_span(path, args.quick)
                 for attempt in range(1, PARKED_ATTEMPTS + 1):
-                    print(f"handover: {name}, {spans[scenario]} frames (lockstep)", file=sys.stderr, flush=True)
-                    run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=spans[scenario],
+                    print(f"handover: {name}, {frames} frames (lockstep)", file=sys.stderr, flush=True)
+                    run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=frames,
                                     params=merge_params(merge_params(loop_params(path, rd), LOCKSTEP_ALL), overrides),
                                     log_path=tmp / f"{name}.log", perturb=perturb_of(args),
                                     robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
@@ -426,12 +433,12 @@ def main(argv: list[str] | None = None) -> int:
                     faults = [e.reason for e in run.events_of("fault", "launcher")]
                     # the sim's own exit at the run's end is a fault to the launcher too: only a run
                     # short of its frames was cut
-                    if seed is None or run.frames_seen >= spans[scenario] or attempt == PARKED_ATTEMPTS:
+                    if seed is None or run.frames_seen >= frames or attempt == PARKED_ATTEMPTS:
                         break
                     # the launcher restarted services mid-run (the box stalled them: "hung"): the
                     # recording ends there; a parked-pose run is run again, and says so
                     why = faults[0] if faults else "no launcher fault"
-                    print(f"  {name}: {run.frames_seen} of {spans[scenario]} frames ({why}); running it again",
+                    print(f"  {name}: {run.frames_seen} of {frames} frames ({why}); running it again",
                           file=sys.stderr, flush=True)
                     reruns.append({"run": name, "frames": run.frames_seen, "fault": why})
                     run.cleanup()
@@ -441,6 +448,9 @@ def main(argv: list[str] | None = None) -> int:
                     dump_recording(run, args.dump / f"handover_{name}.pkl")
                 if seed is None:
                     rows += camera_rows(run, scenario)
+                elif scenario == "lookalike":
+                    lookalike += [{**r, "attempt": attempt, "launcher_faults": len(faults)}
+                                  for r in hl.rows_of(run, seed, path, camera_rows, truth_series)]
                 else:
                     parked += [{**r, "attempt": attempt, "launcher_faults": len(faults)}
                                for r in parked_rows(run, seed, path)]
@@ -464,7 +474,24 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print(common.table(summary, PARKED_SUMMARY_COLUMNS))
         print(f"\nwritten {path}")
+    if lookalike:
+        summary = hl.summary(lookalike)
+        path = common.write("handover_lookalike", lookalike + [summary],
+                            {**options, "seeds": args.seeds, "reruns": reruns, "cross_near_m": hl.CROSS_NEAR_M,
+                             "cross_tail_s": hl.CROSS_TAIL_S, "far_m": hl.FAR_M}, renderer, out_dir=args.out)
+        print(common.table(lookalike, hl.COLUMNS))
+        print()
+        print(common.table([summary], hl.SUMMARY_COLUMNS))
+        print(f"\nwritten {path}")
     return 0
+
+
+def lookalike_span(path: str, quick: bool) -> int:
+    """Frames of one look-alike run: every crossing (``--quick``: the first) run through whole."""
+    from robot_sim.scenario import load_scenario
+
+    sc = load_scenario(path)
+    return hl.span_frames(hl.crossings(path), sc.fps, sc.duration_s, first_only=quick)
 
 
 def seed_list(text: str) -> list[int]:

@@ -45,6 +45,9 @@ COLUMNS = {
     "handover_parked": ["scenario", "seed", "camera", "robot", "j1_deg", "outside_box", "recovery_end_s", "startup_s",
                         "startup_p95_s", "startup_max_s", "within_bar", "recovery_limit_violations",
                         "recovery_keepout_violations", "limit_violations", "keepout_violations"],
+    "handover_lookalike": ["scenario", "seed", "camera", "crossings", "wrong_target_locks", "false_losses",
+                           "reacquire_s", "overhead_err_max_cm", "overhead_tracking_far_frames", "ambiguous_s",
+                           "crossings_within_30cm_or_ambiguous"],
 }
 
 
@@ -54,7 +57,8 @@ COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml",
                                      "gen_approach_100005.yaml --frames 350 --realtime-s 0 --latency zero|measured"),
             "closed_loop_hold_angle": "closed-loop --scenarios approach_straight --hold-angle --frames 350 --realtime-s 0",
             "shot_recall": "shot_recall",
-            "handover_parked": "handover --scenarios startup_parked --seeds 100000-100019"}
+            "handover_parked": "handover --scenarios startup_parked --seeds 100000-100019",
+            "handover_lookalike": "handover --scenarios lookalike --seeds 100000-100006"}
 
 
 def command(name: str) -> str:

@@ -30,6 +30,9 @@ METRICS: dict[str, tuple[str, ...]] = {
     # the parked-pose family of studio bench handover (its own file: handover_parked.json)
     "handover_parked": ("seed", "seed_set", "camera", "outside_box", "startup_s", "startup_p50_s", "startup_p95_s",
                         "within_bar", "startup_failures", "recovery_limit_violations", "recovery_keepout_violations"),
+    # the look-alike family of studio bench handover (handover_lookalike.json)
+    "handover_lookalike": ("seed", "seed_set", "camera", "crossings", "wrong_target_locks", "overhead_err_max_cm",
+                           "overhead_tracking_far_frames", "ambiguous_s"),
     "rundown": ("switches", "settle_p50_s", "settle_p95_s", "settle_failures"),
     "api": ("clients", "requests", "p50_ms", "p99_ms", "errors_5xx"),
     "startup": ("config", "runs", "services", "listed_p50_s", "listed_max_s", "stop_s", "left_behind"),

@@ -168,7 +168,9 @@ class Frame(msgspec.Struct, frozen=True, kw_only=True):
 # --------------------------------------------------------------------------- trackers
 # too_small: the person is seen, but below the size where the 2D tracker's contour fit works;
 # the pose is the tracker's best guess and is not claimed as tracked
-TrackStatus = Literal["tracking", "lost", "initializing", "stopped", "too_small"]
+# "ambiguous" (Track3D only): the overhead tracker has her position but someone who looks like her
+# is near; a consumer that acts only on "tracking" holds, as it does for "lost"
+TrackStatus = Literal["tracking", "lost", "initializing", "stopped", "too_small", "ambiguous"]
 
 
 class Track2D(_Msg, frozen=True):
@@ -211,6 +213,10 @@ class Track3D(_Msg, frozen=True):
     likelihood: float
     status: TrackStatus
     particles: int = 0
+    # identity of the presenter, 0–1 (1: nobody who looks like her is near; 0 lost); and the floor
+    # x–y of the other people in her colours the tracker follows (services/overhead_tracker/people.py)
+    confidence: float = 1.0
+    others: list[list[float]] = []
 
 
 class TrackerCommand(_Msg, frozen=True):

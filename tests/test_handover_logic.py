@@ -25,12 +25,14 @@ class Script:
         return project_presenter(pose7_matrix(self.pose7), self.hfov, 640, 480, (xy[0], xy[1], 0.0),
                                  self.studio.presenter.height_m)
 
-    def frame(self, xy, status="tracking", track=None, likelihood=0.8, overhead="tracking"):
+    def frame(self, xy, status="tracking", track=None, likelihood=0.8, overhead="tracking", identity=None,
+              others=()):
         k, t = self.k, self.k * self.dt
         self.k += 1
         d = self.logic.on_track3d(schemas.Track3D(
             frame_seq=k, sim_time=t, wall_time=100.0 + t, x=xy[0], y=xy[1], z=0.0, spread=[0.05] * 3,
-            likelihood=0.0 if overhead == "lost" else 0.05, status=overhead), wall=100.0 + t)
+            likelihood=0.0 if overhead == "lost" else 0.05, status=overhead,
+            confidence=0.2 if overhead == "ambiguous" else 1.0, others=[list(o) for o in others]), wall=100.0 + t)
         self._take(d)
         self.logic.on_robot_state(schemas.RobotState(
             robot="rx160l", seq=k, sim_time=t, wall_time=100.0 + t, q=[0.0] * 6, qd=[0.0] * 6,
@@ -42,7 +44,7 @@ class Script:
         cov[0] = cov[5] = 1.0
         d = self.logic.on_track2d(schemas.Track2D(
             camera="cam1", frame_seq=k, sim_time=t, wall_time=100.0 + t, x=track[0], y=track[1], h=track[2],
-            theta=0.0, covariance=cov, likelihood=likelihood, status=status), wall=100.0 + t)
+            theta=0.0, covariance=cov, likelihood=likelihood, status=status, identity=identity), wall=100.0 + t)
         return self._take(d)
 
     def _take(self, d):
@@ -258,3 +260,78 @@ def test_a_second_camera_on_someone_else_does_not_overrule_the_overhead():
     assert [m for k, m in s.commands if k == keys.tracker_command("cam1") and m.action == "stop"]
     # overruled only at the first frame, against cam2's track of the frame before (still on her)
     assert s.logic.counters["overhead_overruled"] <= 1
+
+
+def test_while_the_overhead_is_ambiguous_a_lost_camera_is_held_then_initialized_on_her():
+    """A twin passes close: the overhead says ambiguous. The lost camera gets no init, no look_at and
+    no face re-detection until ambiguous_hold_s after the overhead is sure again (Events hold and
+    resume, with the overhead's evidence); then the usual init at the projection."""
+    s = Script(ambiguous_hold_s=0.4)
+    for _ in range(5):
+        s.frame((0.3, 0.2))
+    s.commands.clear()
+    for _ in range(25):  # 1 s ambiguous, the camera lost
+        s.frame((0.3, 0.2), status="lost", overhead="ambiguous", others=[(0.3, -0.2)])
+    for _ in range(5):  # 0.2 s sure again: still within ambiguous_hold_s
+        s.frame((0.3, 0.2), status="lost")
+    assert not s.sent(keys.tracker_command("cam1"), "init")
+    assert not s.sent(keys.tracker_command("cam1"), "redetect")
+    assert not s.sent(keys.controller_command("rx160l"), "look_at")
+    assert s.logic.counters["acquire_held_ambiguous"] > 0
+    holds = [f for kind, _, f in s.events if kind == "hold"]
+    assert holds and holds[0]["data"]["others"] == [[0.3, -0.2]] and holds[0]["data"]["confidence"] == 0.2
+    assert [kind for kind, _, _ in s.events].count("resume") == 1
+    for _ in range(10):
+        s.frame((0.3, 0.2), status="lost")
+    inits = s.sent(keys.tracker_command("cam1"), "init")
+    assert inits and inits[0].x == pytest.approx(s.projected((0.3, 0.2)).x, abs=0.5)
+
+
+def _confirmed_then_overhead_jumps(identity, overhead_jump="tracking", **params):
+    """cam1 tracks her (confirmed); then the overhead estimate goes 0.6 m to her side (onto someone
+    else) while cam1's track stays on her."""
+    s = Script(set_pieces=[], **params)
+    her = (0.3, 0.2)
+    for _ in range(25):
+        s.frame(her, identity=identity)
+    assert s.logic.cams["cam1"].state == "tracking"
+    p = s.projected(her)
+    s.commands.clear()
+    for _ in range(25):
+        s.frame((0.9, 0.2), track=(p.x, p.y, p.h), identity=identity, overhead=overhead_jump)
+    return s
+
+
+def test_a_track_with_her_head_identity_is_not_re_anchored_towards_the_overhead():
+    s = _confirmed_then_overhead_jumps(identity=0.85)
+    assert not s.sent(keys.tracker_command("cam1"))  # no stop, no re-anchor init
+    assert s.logic.cams["cam1"].state == "tracking"
+    refused = [f for kind, _, f in s.events if kind == "reanchor_refused"]
+    assert len(refused) == 1  # once per disagreement, with its evidence
+    ev = refused[0]["data"]
+    assert ev["identity"] == 0.85 and ev["overhead"] == pytest.approx([0.9, 0.2], abs=1e-3)
+    assert ev["track"][0] != ev["projection"][0]
+
+
+def test_a_track_with_a_poor_head_identity_still_yields_to_the_overhead():
+    s = _confirmed_then_overhead_jumps(identity=0.3)
+    acts = [m.action for m in s.sent(keys.tracker_command("cam1"))]
+    assert acts and acts[0] in ("init", "stop")  # re-anchored or stopped, as before
+    assert not [kind for kind, _, _ in s.events if kind == "reanchor_refused"]
+
+
+def test_just_after_an_ambiguous_overhead_a_confirmed_track_is_kept_without_identity():
+    """The overhead was ambiguous a moment ago and comes back 0.6 m off cam1's track: within
+    ambiguous_hold_s the track is kept even with no head identity to weigh."""
+    s = Script(set_pieces=[], ambiguous_hold_s=2.0)
+    her = (0.3, 0.2)
+    for _ in range(25):
+        s.frame(her)
+    p = s.projected(her)
+    s.frame(her, overhead="ambiguous", others=[(0.9, 0.2)])
+    s.commands.clear()
+    for _ in range(25):  # 1 s, within the hold
+        s.frame((0.9, 0.2), track=(p.x, p.y, p.h))
+    assert not s.sent(keys.tracker_command("cam1"))
+    assert s.logic.cams["cam1"].state == "tracking"
+    assert any(kind == "reanchor_refused" for kind, _, _ in s.events)

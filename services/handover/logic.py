@@ -71,6 +71,14 @@ class HandoverParams(BaseModel):
     # cameras_agree_m, at a point where both tracks' sizes fit a presenter there (the overhead is
     # off by more than its test allows: a drift of the particle filter, not the two tracks)
     cameras_agree_m: float | None = Field(0.15, gt=0, le=1)
+    # someone who looks like her near her: while the overhead reports ``ambiguous`` (and for
+    # ambiguous_hold_s after) the handover holds — no init, no re-anchor, no look_at, no face
+    # re-detection from the overhead; a lost camera stays stopped (its robot holds the framing).
+    # After that, a re-anchor of a confirmed track off the overhead estimate is refused while the
+    # track's head identity is at least keep_identity_min, or while a second camera agrees with it
+    # (Event reanchor_refused, with the evidence) and the track's distance test pauses instead
+    ambiguous_hold_s: float = Field(1.0, ge=0, le=30)
+    keep_identity_min: float | None = Field(0.6, ge=0, le=1)
     # lockstep consumer (opt-in; bench/handover.py): acknowledge frame k once every camera's
     # Track2D of k is decided, so the sim's clock waits for the handover's commands, and decide on
     # overhead estimates of earlier frames only (not on whether this frame's arrived first), so a
@@ -130,6 +138,7 @@ class CameraHandover:
     begun: bool = False  # the monitor runs on the current lock
     reanchored: bool = False  # the current lock is a re-anchor, not yet confirmed (no second one)
     look_at_hold_until: float | None = None  # frame time: no look_at before (its robot is recovering)
+    refusing: bool = False  # a re-anchor off the overhead is being refused (its Event sent)
 
 
 @dataclass
@@ -160,6 +169,8 @@ class HandoverLogic:
                      for r in studio.robots}
         self.overhead_loss = LossTest(self._params(LossParams, params.overhead_loss, f"{where}.overhead_loss"))
         self.overhead: deque[tuple[float, tuple[schemas.Track3D, bool]]] = deque(maxlen=64)
+        self.ambiguous_until = -np.inf  # frame time: the overhead's identity is in doubt until then
+        self._ambiguous = False
         self.robot_states: dict[str, deque[tuple[float, schemas.RobotState]]] = {}
         self.now = 0.0  # newest frame time seen
 
@@ -182,6 +193,17 @@ class HandoverLogic:
         lost = t.status != "tracking" or (d is not None and d.lost)
         self.overhead.append((t.sim_time, (t, lost)))
         self.now = max(self.now, t.sim_time)
+        amb = t.status == "ambiguous"
+        if amb:
+            self.ambiguous_until = max(self.ambiguous_until, t.sim_time + self.p.ambiguous_hold_s)
+        if amb != self._ambiguous:
+            self._ambiguous = amb
+            self.counters["overhead_ambiguous" if amb else "overhead_unambiguous"] += 1
+            self._event("hold" if amb else "resume",
+                        "overhead: someone who looks like her is near, cameras hold (no init, re-anchor or look_at)"
+                        if amb else f"overhead: her identity is clear again; acting on it from "
+                        f"{self.p.ambiguous_hold_s:.1f} s on", camera="overhead", sim_time=t.sim_time,
+                        data={"confidence": t.confidence, "others": t.others, "x": t.x, "y": t.y})
         if d is not None and d.changed:
             self._event("loss" if d.lost else "reacquired",
                         f"overhead tracker {'lost' if d.lost else 'tracking again'}: likelihood "
@@ -273,6 +295,8 @@ class HandoverLogic:
         projected = self._projection(cam, now)
         if projected is not None and cam.state == "tracking" and self._cameras_agree(cam, t, projected):
             projected = None  # the distance test pauses: two cameras place her, not the overhead
+        if projected is not None and cam.state == "tracking" and self._keeps_identity(cam, t, projected, now):
+            projected = None  # the distance test pauses: her head identity outweighs the overhead here
         md = cam.monitor.update(t.likelihood, t.x, t.y, t.h, var_x, projected)
         if (md.changed and md.cause in REANCHOR_CAUSES and not cam.reanchored
                 and (cam.state == "tracking" or md.cause == "off_projection") and self._reanchor(cam, now, md)):
@@ -345,6 +369,36 @@ class HandoverLogic:
                 return True
         return False
 
+    def _keeps_identity(self, cam: CameraHandover, t: schemas.Track2D, projected: OmegaPose, now: float) -> bool:
+        """Whether a confirmed track that is off the overhead's projection keeps her anyway: the
+        overhead's identity was in doubt moments ago (``held_ambiguous``), or the track's head
+        identity is at least ``keep_identity_min``. Then the re-anchor is refused (Event
+        ``reanchor_refused`` with the evidence, once per disagreement)."""
+        p = cam.monitor.params
+        if projected.h <= 0 or (abs(t.h / projected.h - 1.0) < p.off_scale - 1.0
+                                and np.hypot(t.x - projected.x, t.y - projected.y) < 0.5 * p.off_x_h * projected.h):
+            cam.refusing = False
+            return False  # near the projection: nothing to weigh
+        doubt = self.held_ambiguous(now)
+        ident = t.identity is not None and self.p.keep_identity_min is not None and t.identity >= self.p.keep_identity_min
+        if not (doubt or ident):
+            cam.refusing = False
+            return False
+        self.counters["reanchor_refused"] += 1
+        if not cam.refusing:
+            cam.refusing = True
+            ov = self._usable_overhead(now, self.p.match_s)
+            why = "the overhead's identity was ambiguous moments ago" if doubt else \
+                f"its head identity {t.identity:.2f} ≥ {self.p.keep_identity_min:.2f}"
+            self._event("reanchor_refused", f"{cam.camera}: track off the overhead projection kept: {why}",
+                        camera=cam.camera, robot=cam.robot, sim_time=now,
+                        data={"identity": t.identity, "ambiguous_until_s": None if not doubt else round(self.ambiguous_until, 3),
+                              "overhead": None if ov is None else [round(ov.x, 3), round(ov.y, 3)],
+                              "overhead_confidence": None if ov is None else ov.confidence,
+                              "track": [round(t.x, 1), round(t.y, 1), round(t.h, 1)],
+                              "projection": [round(projected.x, 1), round(projected.y, 1), round(projected.h, 1)]})
+        return True
+
     def _neck_ray(self, cam: CameraHandover, t: schemas.Track2D):
         rs = _nearest(self.robot_states.get(cam.robot, ()), t.sim_time, self.p.match_s)
         if rs is None:
@@ -385,7 +439,7 @@ class HandoverLogic:
         overhead estimate; a new lock off it) on the overhead estimate without stopping it, when
         the surveyed set leaves the presenter in full view: his outline is what the tracker lost,
         not the presenter. The robot keeps framing; the new lock is confirmed like any other."""
-        if not self.p.reanchor or self.p.set_pieces is None:
+        if not self.p.reanchor or self.p.set_pieces is None or self.held_ambiguous(now):
             return False
         ov = self._usable_overhead(now, self.p.overhead_max_age_s)
         state = self._fresh_state(cam, now)
@@ -417,8 +471,22 @@ class HandoverLogic:
             return
         self._acquire(cam, now)
 
+    def held_ambiguous(self, now: float) -> bool:
+        """Whether the overhead's identity is in doubt at frame time ``now`` (its newest estimate is
+        ``ambiguous``, or was within ``ambiguous_hold_s``)."""
+        return now <= self.ambiguous_until
+
     def _acquire(self, cam: CameraHandover, now: float) -> None:
         latency = self._latency(cam, now)
+        if self.held_ambiguous(now):
+            # no init, look_at or face re-detection while the overhead may be on someone else:
+            # the tracker stays stopped and the controller holds the framing
+            self.counters["acquire_held_ambiguous"] += 1
+            cam.unusable_since = None
+            self._set(cam, cam.state if cam.state in ("lost", "searching") else "lost", "hold",
+                      f"{cam.camera}: overhead identity ambiguous, holding", latency, sim_time=now,
+                      data={"until_s": round(self.ambiguous_until, 3)})
+            return
         ov = self._usable_overhead(now, self.p.overhead_max_age_s)
         if ov is None:
             if cam.unusable_since is None:

@@ -8,7 +8,9 @@
 - Pairs frames by capture time (sim time when it is set, else wall time; within half a frame
   period), keep-latest: a slow tracker skips stale pairs instead of queueing them.
 - Publishes one ``Track3D`` per frame pair on ``keys.TRACK3D``: weighted mean (eq. 13), particle
-  spread, likelihood of the mean state, status tracking / lost / initializing / stopped.
+  spread, likelihood of the mean state, status tracking / ambiguous / lost / initializing /
+  stopped, the identity ``confidence`` and the ``others`` who look like her (``people.py``:
+  ``ambiguous`` while one of them is near her; ``params.people`` tunes it).
 - Obeys ``OverheadCommand`` on ``keys.OVERHEAD_COMMAND``: start (optionally at x, y, z), stop,
   reinit (at x, y, z or a global search), learn_reference (from the next pair, at x, y, z, or
   without a position where the presenter is tracked now).
@@ -38,6 +40,7 @@ from services.person_tracker.sources import make_source
 
 from .camera_model import PinholeCamera
 from .particle_filter import ParticleFilterParams
+from .people import PeopleParams
 from .tracker import OverheadParams, OverheadTracker
 
 log = logging.getLogger(__name__)
@@ -73,6 +76,30 @@ class Params(BaseModel):
     # clock waits for the overhead estimate as for the camera tracks (a closed-loop run repeats);
     # needs the pair on every frame (the sim's overhead_every 1)
     lockstep: bool = False
+    people: "PeopleConfig" = Field(default_factory=lambda: PeopleConfig())
+
+
+class PeopleConfig(BaseModel):
+    """The other people who look like her (services/overhead_tracker/people.py; docs/config.md)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    enabled: bool = True
+    radius_m: float = Field(1.6, gt=0, le=5)
+    cell_m: float = Field(0.1, gt=0.01, le=0.5)
+    peak_rel: float = Field(0.35, gt=0, le=1)
+    nms_m: float = Field(0.3, gt=0)
+    self_m: float = Field(0.3, gt=0)
+    gate_m: float = Field(0.45, gt=0)
+    merge_gate_m: float = Field(0.15, gt=0)
+    confirm_frames: int = Field(3, ge=1)
+    max_coast_s: float = Field(2.0, gt=0)
+    exclusion_m: float = Field(0.3, gt=0)
+    exclusion_weight: float = Field(0.02, ge=0, le=1)
+    ambiguous_m: float = Field(0.9, gt=0)
+    clear_frames: int = Field(6, ge=0)
+
+
+Params.model_rebuild()
 
 
 def tracker_params(p: Params, box_m, fps: float) -> OverheadParams:
@@ -82,7 +109,7 @@ def tracker_params(p: Params, box_m, fps: float) -> OverheadParams:
         loss=LossParams(p_min_pct=p.p_min_pct, adapt_pct=p.adapt_pct, adapt_rate=p.adapt_rate,
                         confirm_frames=p.confirm_frames, recover_pct=p.recover_pct),
         search_fraction=p.search_fraction, frame_period_s=1.0 / fps,
-        background_subtraction=p.background_subtraction)
+        background_subtraction=p.background_subtraction, people=PeopleParams(**p.people.model_dump()))
 
 
 class OverheadService:
@@ -262,11 +289,14 @@ class OverheadService:
         self._sim_time = pair[0].sim_time
         self._pub.put(schemas.Track3D(frame_seq=pair[0].seq, sim_time=pair[0].sim_time, wall_time=pair[0].wall_time,
                                       x=r.x, y=r.y, z=r.z, spread=list(r.spread), likelihood=r.likelihood,
-                                      status=r.status, particles=r.particles))
+                                      status=r.status, particles=r.particles, confidence=r.confidence,
+                                      others=[list(o) for o in r.others]))
         if r.status != self._status:
-            kind = {"lost": "loss", "tracking": "reacquired" if self._status == "lost" else "tracking"}.get(r.status, "status")
+            kind = {"lost": "loss", "ambiguous": "ambiguous",
+                    "tracking": "reacquired" if self._status == "lost" else "tracking"}.get(r.status, "status")
             self.svc.event(kind, f"overhead track {self._status} -> {r.status}", sim_time=pair[0].sim_time,
-                           data={"likelihood": r.likelihood, "p_ref": r.p_ref, "x": r.x, "y": r.y})
+                           data={"likelihood": r.likelihood, "p_ref": r.p_ref, "x": r.x, "y": r.y,
+                                 "confidence": r.confidence, "others": [list(o) for o in r.others]})
             self._status = r.status
         return True
 

@@ -31,6 +31,7 @@ from services.common.loss import LossParams, LossTest
 from . import appearance as app
 from .camera_model import PinholeCamera
 from .particle_filter import Estimate, ParticleFilter, ParticleFilterParams
+from .people import People, PeopleParams, PeopleVerdict, grid_states, peaks
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,7 @@ class OverheadParams:
     bg_history: int = 300
     bg_var_threshold: float = 16.0
     bg_learning_rate: float = -1.0  # −1: OpenCV's automatic rate; 0 freezes the model
+    people: PeopleParams = field(default_factory=PeopleParams)  # the other people (people.py)
 
 
 @dataclass(frozen=True)
@@ -57,11 +59,13 @@ class OverheadResult:
     z: float
     spread: tuple[float, float, float]
     likelihood: float  # P(z | s̄_t), likelihood of the mean state
-    status: str  # tracking | lost | initializing
+    status: str  # tracking | ambiguous | lost | initializing
     p_ref: float
     ess: float
     lost_changed: bool
     particles: int
+    confidence: float = 1.0  # of her identity (people.py); 0 while lost
+    others: tuple[tuple[float, float], ...] = ()  # x–y of the other people who look like her
 
 
 class OverheadTracker:
@@ -75,6 +79,7 @@ class OverheadTracker:
         self.offsets = app.box_sample_offsets(params.box_m, params.sample_grid)
         self.pf = ParticleFilter(params.filter, rng)
         self.loss = LossTest(params.loss)
+        self.people = People(params.people)
         self.reference: np.ndarray | None = None  # (C, 100)
         self._maps = app.undistort_maps(self.cameras)
         self._bg = (app.BackgroundSubtraction(params.bg_history, params.bg_var_threshold, params.bg_learning_rate)
@@ -104,6 +109,7 @@ class OverheadTracker:
         self.reference = app.learn_reference(frames, self.cameras, self.offsets, position)
         self.pf.init_at(position)
         self.loss.reset()
+        self.people.reset()
 
     # ------------------------------------------------------------------ control
     def reinit(self, position=None) -> None:
@@ -115,6 +121,7 @@ class OverheadTracker:
         else:
             self.pf.init_at(position)
             self.loss.reinit()
+        self.people.reset()
 
     # ------------------------------------------------------------------ pipeline
     def _prepare(self, images: list[np.ndarray], learn_bg: bool = True) -> list[app.FrameBins]:
@@ -144,11 +151,29 @@ class OverheadTracker:
         pf.resample()
         search = self.params.search_fraction if self.loss.lost else 0.0
         pf.predict(search, noise_scale=scale)
-        pf.update(self.likelihoods(frames, pf.particles))
+        weights = self.likelihoods(frames, pf.particles)
+        if not self.loss.lost and self.params.people.enabled:
+            weights = weights * self.people.exclusion(pf.particles, t)  # a box holds one person
+        pf.update(weights)
         est: Estimate = pf.estimate()
         lik = float(self.likelihoods(frames, est.mean.reshape(1, 3), self.params.test_lam)[0])
         dec = self.loss.update(lik)
         status = "initializing" if dec.initializing else ("lost" if dec.lost else "tracking")
+        verdict = self._people(frames, est.mean, lik, t) if status != "lost" else None
+        if verdict is not None and verdict.ambiguous and status == "tracking":
+            status = "ambiguous"
         return OverheadResult(x=float(est.mean[0]), y=float(est.mean[1]), z=float(est.mean[2]),
                               spread=tuple(float(v) for v in est.spread), likelihood=lik, status=status,
-                              p_ref=dec.p_ref, ess=est.ess, lost_changed=dec.changed, particles=pf.n)
+                              p_ref=dec.p_ref, ess=est.ess, lost_changed=dec.changed, particles=pf.n,
+                              confidence=0.0 if verdict is None else verdict.confidence,
+                              others=() if verdict is None else tuple(verdict.others))
+
+    def _people(self, frames: list[app.FrameBins], mean: np.ndarray, own: float, t: float) -> PeopleVerdict | None:
+        """The candidate map around her estimate (eq. 12 with ``test_lam`` on a floor grid), its
+        peaks, the other people's tracks and the ambiguity verdict (people.py)."""
+        pp = self.params.people
+        if not pp.enabled:
+            return PeopleVerdict(ambiguous=False, confidence=1.0, nearest_m=None)
+        states = grid_states(mean, pp, z=float(mean[2]))
+        cands = peaks(states, self.likelihoods(frames, states, self.params.test_lam), own, pp)
+        return self.people.update(t, mean, cands)
