@@ -105,3 +105,16 @@ def test_peaks_and_tracks_on_scripted_maps():
 def test_bad_people_params_are_refused(bad):
     with pytest.raises(ValueError, match="people\\."):
         PeopleParams(**bad)
+
+
+def test_a_lobe_of_her_own_box_is_not_a_second_person():
+    """One elongated bump (her box seen obliquely) has a second maximum 0.35 m along it with no dip
+    in between: not a person. Two bumps with a valley between them: two people."""
+    p = PeopleParams()
+    states = grid_states((0.0, 0.0), p)
+    x, y = states[:, 0], states[:, 1]
+    ridge = np.exp(-(x ** 2 / 0.01 + y ** 2 / 0.2)) * (1.0 + 0.15 * np.exp(-((y - 0.35) ** 2) / 0.005))
+    assert len(peaks(states, ridge, 1.0, p)) >= 2  # two maxima on the map …
+    assert len(peaks(states, ridge, 1.0, p, her=(0.0, 0.0))) == 1  # … but one person
+    two = np.exp(-(x ** 2 + y ** 2) / 0.01) + 0.8 * np.exp(-(x ** 2 + (y - 0.5) ** 2) / 0.01)
+    assert len(peaks(states, two, 1.0, p, her=(0.0, 0.0))) == 2

@@ -12,7 +12,8 @@ what the paper leaves out, in the same terms (the paper's box and colour likelih
 - **Candidates.** The joint likelihood of eq. (12) (with the broad ``test_lam`` of the loss test)
   evaluated on a floor grid of ``cell_m`` around her estimate is a map of where someone who looks
   like her stands. Its local maxima (non-maximum suppression over ``nms_m``) that score at least
-  ``peak_rel`` of her own box are people; the one within ``self_m`` of her estimate is her. Only
+  ``peak_rel`` of her own box are people; the one within ``self_m`` of her estimate is her, and so
+  is one the map joins to her without a valley (``valley_rel``: a lobe of her own box). Only
   someone in her colours can take her particles; a person in other clothes scores low on the map
   and is left to the colour likelihood, as in the paper.
 - **Tracks of the others.** One constant-velocity (α–β) track per other person, greedy
@@ -53,6 +54,7 @@ class PeopleParams:
     cell_m: float = 0.1
     peak_rel: float = 0.35  # a peak scoring at least this fraction of her own box is a person
     nms_m: float = 0.3  # two peaks closer than this are one person
+    valley_rel: float = 0.6  # a peak is a second person only if the map dips below this between it and her
     self_m: float = 0.3  # the peak this close to her estimate is her
     gate_m: float = 0.45  # a candidate within this of a track's prediction continues it
     merge_gate_m: float = 0.15  # … and within this only, while the track is within ambiguous_m of her
@@ -71,6 +73,8 @@ class PeopleParams:
                      "ambiguous_m", "max_speed_mps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"people.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.valley_rel <= 1:
+            raise ValueError(f"people.valley_rel must be in (0, 1], got {self.valley_rel}")
         if not 0 < self.peak_rel <= 1:
             raise ValueError(f"people.peak_rel must be in (0, 1], got {self.peak_rel}")
         if not (0 < self.alpha <= 1 and 0 <= self.beta <= 1):
@@ -115,9 +119,13 @@ def grid_states(centre, params: PeopleParams, z: float = 0.0) -> np.ndarray:
     return pts
 
 
-def peaks(states: np.ndarray, lik: np.ndarray, own: float, params: PeopleParams) -> list[tuple[np.ndarray, float]]:
+def peaks(states: np.ndarray, lik: np.ndarray, own: float, params: PeopleParams,
+          her=None) -> list[tuple[np.ndarray, float]]:
     """Local maxima of the candidate map scoring ≥ ``peak_rel``·``own``, strongest first, none two
-    within ``nms_m``: (x–y, likelihood relative to ``own``)."""
+    within ``nms_m``: (x–y, likelihood relative to ``own``). With ``her`` (x–y), a peak that the map
+    joins to her without a valley (its minimum on the segment from her stays above ``valley_rel``
+    of the lower end) is a lobe of her own box — from the oblique ceiling views a box shifted along
+    a line of sight still covers her — not a second person, and is left out."""
     if own <= 0 or not np.isfinite(own):
         return []
     rel = np.asarray(lik, float) / own
@@ -129,7 +137,39 @@ def peaks(states: np.ndarray, lik: np.ndarray, own: float, params: PeopleParams)
         p = states[i, :2]
         if all(np.hypot(*(p - q)) >= params.nms_m for q, _ in out):
             out.append((p.copy(), float(rel[i])))
-    return out
+    if her is None or not out:
+        return out
+    her = np.asarray(her, float)[:2]
+    at = _map_lookup(states, rel, params.cell_m)
+    kept = []
+    for p, r in out:
+        d = float(np.hypot(*(p - her)))
+        if d < params.self_m:
+            kept.append((p, r))
+            continue
+        u = np.linspace(0.0, 1.0, max(3, int(np.ceil(d / (0.5 * params.cell_m))) + 1))
+        line = at(her[None, :] + u[:, None] * (p - her)[None, :])
+        ends = min(r, float(line[0]))
+        if float(line.min()) <= params.valley_rel * ends:
+            kept.append((p, r))
+    return kept
+
+
+def _map_lookup(states: np.ndarray, values: np.ndarray, cell_m: float):
+    """Nearest-cell lookup of a candidate map (``grid_states`` cells); 0 off the map."""
+    origin = states[:, :2].min(axis=0)
+    ij = np.round((states[:, :2] - origin) / cell_m).astype(int)
+    grid = np.zeros(tuple(ij.max(axis=0) + 1))
+    grid[ij[:, 0], ij[:, 1]] = values
+
+    def at(xy: np.ndarray) -> np.ndarray:
+        k = np.round((np.asarray(xy, float) - origin) / cell_m).astype(int)
+        ok = (k >= 0).all(axis=1) & (k[:, 0] < grid.shape[0]) & (k[:, 1] < grid.shape[1])
+        out = np.zeros(len(k))
+        out[ok] = grid[k[ok, 0], k[ok, 1]]
+        return out
+
+    return at
 
 
 class People:

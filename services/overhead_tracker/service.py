@@ -88,6 +88,7 @@ class PeopleConfig(BaseModel):
     cell_m: float = Field(0.1, gt=0.01, le=0.5)
     peak_rel: float = Field(0.35, gt=0, le=1)
     nms_m: float = Field(0.3, gt=0)
+    valley_rel: float = Field(0.6, gt=0, le=1)
     self_m: float = Field(0.3, gt=0)
     gate_m: float = Field(0.45, gt=0)
     merge_gate_m: float = Field(0.15, gt=0)

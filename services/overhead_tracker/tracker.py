@@ -175,5 +175,5 @@ class OverheadTracker:
         if not pp.enabled:
             return PeopleVerdict(ambiguous=False, confidence=1.0, nearest_m=None)
         states = grid_states(mean, pp, z=float(mean[2]))
-        cands = peaks(states, self.likelihoods(frames, states, self.params.test_lam), own, pp)
+        cands = peaks(states, self.likelihoods(frames, states, self.params.test_lam), own, pp, her=mean)
         return self.people.update(t, mean, cands)
