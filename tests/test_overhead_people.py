@@ -30,7 +30,10 @@ def _crossing(cams, gap_m: float, speed_mps: float, seed: int, people: PeoplePar
     return out
 
 
-@pytest.mark.parametrize("gap_m, speed_mps, seed", [(0.3, 0.6, 0), (0.45, 1.0, 1), (0.6, 1.4, 2), (0.35, 1.2, 3)])
+# the last two: a slow passer-by stays merged with her for seconds (her own motion carries her
+# identity through: the continuity rule)
+@pytest.mark.parametrize("gap_m, speed_mps, seed", [(0.3, 0.6, 0), (0.45, 1.0, 1), (0.6, 1.4, 2), (0.35, 1.2, 3),
+                                                    (0.35, 0.4, 8), (0.3, 0.3, 10)])
 def test_never_tracking_on_the_twin_and_tracking_her_again_after(cams, gap_m, speed_mps, seed):
     out = _crossing(cams, gap_m, speed_mps, seed)
     for status, err, _, _ in out:

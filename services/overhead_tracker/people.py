@@ -18,7 +18,8 @@ what the paper leaves out, in the same terms (the paper's box and colour likelih
   and is left to the colour likelihood, as in the paper.
 - **Tracks of the others.** One constant-velocity (α–β) track per other person, greedy
   nearest-neighbour association within ``gate_m`` of its prediction, confirmed after
-  ``confirm_frames`` hits, dropped after ``max_coast_s`` unseen. A candidate within ``self_m`` of
+  ``confirm_frames`` hits, dropped after ``max_coast_s`` unseen (three times that while his
+  prediction stays near her: merged with her, he is unseen for as long as the pass lasts). A candidate within ``self_m`` of
   her is never given to another person's track, so while the two blobs merge the other track
   *coasts* on its velocity: a passer-by keeps walking, which is what carries identity through a
   close crossing (motion continuity).
@@ -26,6 +27,11 @@ what the paper leaves out, in the same terms (the paper's box and colour likelih
   other person's predicted position have their likelihood multiplied by ``exclusion_weight``
   (MacCormick & Blake's probabilistic exclusion principle, reduced to one person against a set of
   known others: a box cannot hold two people), so the cloud does not follow him.
+- **Her own motion.** Her own α–β track, fed with the estimate while nobody is near, is predicted
+  through an ambiguous spell; if the estimate ends up more than ``swap_m`` from that prediction
+  while a peak of the map lies ``swap_margin_m`` nearer it, the cloud went with him: the filter is
+  re-initialised on that peak (and his track takes the estimate's place). A slow passer-by can
+  stay merged with her long enough for the cloud to cross despite the exclusion.
 - **Ambiguity.** Her identity is *ambiguous* while a confirmed other person (seen or coasting) is
   within ``ambiguous_m`` of her estimate, and for ``clear_frames`` after the last such frame; the
   tracker then reports status ``ambiguous`` instead of ``tracking`` (its estimate still moves,
@@ -67,6 +73,12 @@ class PeopleParams:
     exclusion_weight: float = 0.02
     ambiguous_m: float = 0.9
     clear_frames: int = 6
+    # her own motion through an ambiguous spell: the estimate more than swap_m from where her own
+    # track predicts her, and a peak of the map at least swap_margin_m nearer that prediction, means
+    # the cloud went with him: it is re-initialised on that peak
+    continuity: bool = True
+    swap_m: float = 0.3
+    swap_margin_m: float = 0.15
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "cell_m", "nms_m", "self_m", "gate_m", "max_coast_s", "exclusion_m",
@@ -107,6 +119,7 @@ class PeopleVerdict:
     nearest_m: float | None  # the nearest confirmed other person from her estimate
     others: list[tuple[float, float]] = field(default_factory=list)  # confirmed others, x–y
     candidates: int = 0
+    reinit_at: tuple[float, float] | None = None  # the cloud went with someone else: restart it here
 
 
 def grid_states(centre, params: PeopleParams, z: float = 0.0) -> np.ndarray:
@@ -181,11 +194,13 @@ class People:
         self._next_id = 1
         self._tentative: dict[int, int] = {}  # track id -> hits while not yet confirmed
         self._since_near = 10 ** 9  # frames since a confirmed other person was near her
+        self._her: PersonTrack | None = None  # her own α–β track, fed only while she is alone
 
     def reset(self) -> None:
         self.tracks.clear()
         self._tentative.clear()
         self._since_near = 10 ** 9
+        self._her = None
 
     def confirmed(self) -> list[PersonTrack]:
         return [tr for tr in self.tracks if tr.id not in self._tentative]
@@ -203,6 +218,9 @@ class People:
         """One frame: ``her`` the presenter's x–y estimate, ``candidates`` the map's peaks."""
         p = self.p
         her = np.asarray(her, float)[:2]
+        swap = self._continuity(t, her, candidates)
+        if swap is not None:
+            her = swap
         others = [(c, s) for c, s in candidates if np.hypot(*(c - her)) >= p.self_m]
         # greedy association, nearest pairs first
         pairs = sorted(((float(np.hypot(*(c - tr.predict(t)))), i, j) for i, tr in enumerate(self.tracks)
@@ -236,8 +254,9 @@ class People:
                 keep.append(tr)
             elif tr.id in self._tentative:
                 continue  # a tentative track not seen again: noise
-            elif t - tr.last_seen <= p.max_coast_s:
-                tr.pos, tr.t = tr.predict(t), t  # coasting (merged with her, or hidden)
+            elif t - tr.last_seen <= p.max_coast_s or (
+                    t - tr.last_seen <= 3 * p.max_coast_s and np.hypot(*(tr.predict(t) - her)) < p.ambiguous_m):
+                tr.pos, tr.t = tr.predict(t), t  # coasting (merged with her: kept longer, or hidden)
                 keep.append(tr)
         self.tracks = keep
         crowded = any(np.hypot(*(tr.pos - her)) < p.ambiguous_m for tr in self.confirmed())
@@ -264,4 +283,43 @@ class People:
             confidence = float(np.clip((nearest - p.exclusion_m) / (p.ambiguous_m - p.exclusion_m), 0.0, 1.0))
         return PeopleVerdict(ambiguous=ambiguous, confidence=confidence if not ambiguous else min(confidence, 0.5),
                              nearest_m=nearest, others=[(float(tr.pos[0]), float(tr.pos[1])) for tr in conf],
-                             candidates=len(candidates))
+                             candidates=len(candidates),
+                             reinit_at=None if swap is None else (float(swap[0]), float(swap[1])))
+
+    def _continuity(self, t: float, est: np.ndarray, candidates) -> np.ndarray | None:
+        """Her own track: fed with the estimate while nobody is near (α–β), predicted through an
+        ambiguous spell. During the spell, a peak of the map much nearer her prediction than the
+        estimate is where she is (the cloud went with him): returned, else None."""
+        p = self.p
+        alone = self._since_near > p.clear_frames
+        h = self._her
+        if h is None:
+            self._her = PersonTrack(0, est.copy(), np.zeros(2), t, last_seen=t)
+            return None
+        if alone:
+            dt = max(t - h.t, 1e-6)
+            resid = est - h.predict(t)
+            h.pos = h.predict(t) + p.alpha * resid
+            h.vel = h.vel + (p.beta / dt) * resid
+            speed = float(np.hypot(*h.vel))
+            if speed > p.max_speed_mps:
+                h.vel *= p.max_speed_mps / speed
+            h.t = h.last_seen = t
+            return None
+        if not (p.enabled and p.continuity):
+            return None
+        pred = h.predict(t)
+        d_est = float(np.hypot(*(est - pred)))
+        if d_est <= p.swap_m:
+            return None
+        best = min(candidates, key=lambda c: float(np.hypot(*(c[0] - pred))), default=None)
+        if best is None:
+            return None
+        d = float(np.hypot(*(best[0] - pred)))
+        if d < p.swap_m and d < d_est - p.swap_margin_m:
+            # the person the estimate followed is someone else: his track continues from there
+            near = min(self.confirmed(), key=lambda tr: float(np.hypot(*(tr.pos - best[0]))), default=None)
+            if near is not None and np.hypot(*(near.pos - best[0])) < p.gate_m:
+                near.pos = est.copy()
+            return best[0].copy()
+        return None

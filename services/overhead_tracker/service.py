@@ -98,6 +98,9 @@ class PeopleConfig(BaseModel):
     exclusion_weight: float = Field(0.02, ge=0, le=1)
     ambiguous_m: float = Field(0.9, gt=0)
     clear_frames: int = Field(6, ge=0)
+    continuity: bool = True
+    swap_m: float = Field(0.3, gt=0)
+    swap_margin_m: float = Field(0.15, ge=0)
 
 
 Params.model_rebuild()

@@ -160,6 +160,11 @@ class OverheadTracker:
         dec = self.loss.update(lik)
         status = "initializing" if dec.initializing else ("lost" if dec.lost else "tracking")
         verdict = self._people(frames, est.mean, lik, t) if status != "lost" else None
+        if verdict is not None and verdict.reinit_at is not None:
+            # the cloud went with someone else (people.py, her own motion): restart it where she is
+            x, y = verdict.reinit_at
+            pf.init_at((x, y, float(est.mean[2])))
+            est = Estimate(mean=np.array([x, y, est.mean[2]]), spread=est.spread, ess=est.ess)
         if verdict is not None and verdict.ambiguous and status == "tracking":
             status = "ambiguous"
         return OverheadResult(x=float(est.mean[0]), y=float(est.mean[1]), z=float(est.mean[2]),
