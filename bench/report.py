@@ -58,7 +58,7 @@ COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml",
             "closed_loop_hold_angle": "closed-loop --scenarios approach_straight --hold-angle --frames 350 --realtime-s 0",
             "shot_recall": "shot_recall",
             "handover_parked": "handover --scenarios startup_parked --seeds 100000-100019",
-            "handover_lookalike": "handover --scenarios lookalike --seeds 100000-100006"}
+            "handover_lookalike": "handover --scenarios lookalike --seeds 100007-100013"}
 
 
 def command(name: str) -> str:
