@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 
 from middleware import keys, schemas
 from middleware.config import ZenohSettings
@@ -49,7 +50,8 @@ def _frame(cam, seq, t, img, **kw):
 def _send_pair(client, cams, seq, images):
     t = seq * 0.04
     for cam, img in zip(cams, images):
-        client.put(keys.frame(cam.id), schemas.encode(_frame(cam, seq, t, img)))
+        client.put(keys.frame(cam.id), schemas.encode(_frame(cam, seq, t, img)),
+                   congestion_control=zenoh.CongestionControl.BLOCK)  # a loaded box must not drop a frame
 
 
 def _pair_and_track(client, cams, seq, images, tracks, timeout=10.0):
@@ -141,12 +143,17 @@ def test_lockstep_overhead_acks_every_pair_and_needs_the_pair_on_every_frame(rou
     client = client_factory()
     acks = Collect(client, keys.lockstep_ack("overhead"), schemas.LockstepAck)
     try:
-        time.sleep(0.3)
         cams = cameras_from_rig(studio_cfg.overhead)
+        # a pair sent before the service's subscriptions reach the router is lost: wait for them
+        probes = [client.declare_publisher(keys.frame(c.id)) for c in cams]
+        probes.append(svc.session.declare_publisher(keys.lockstep_ack("overhead")))
+        assert wait_for(lambda: all(p.matching_status.matching for p in probes), 20), "subscriptions not routed"
+        for p in probes:
+            p.undeclare()
         studio = SyntheticStudio(cams)
         for seq in range(1, 4):  # no reference learnt (no learn_at): acked all the same
             _send_pair(client, cams, seq, studio.render([Person(START[0], START[1])]))
-            assert wait_for(lambda: [a.seq for a in acks.items] == list(range(1, seq + 1)), 5), acks.items
+            assert wait_for(lambda: [a.seq for a in acks.items] == list(range(1, seq + 1)), 20), acks.items
     finally:
         svc.stop.set()
         th.join(5)
