@@ -439,13 +439,20 @@ class RobotController:
         command epoch). Raises safety.SafetyError when refused."""
         if c.target is None or len(c.target) != 3:
             raise safety.SafetyError("look_at needs a target [x, y, z] in the world")
-        if self.sup.estop.active:
-            raise safety.SafetyError("look_at refused: e-stop is latched", "estop")
         target = np.asarray(c.target, float)
-        if self.recovery is not None:  # on its way back: the newer target follows the recovery
-            self.recovery.look_target = target
+        if self._look_at_taken(target):
             return None
         return target, self.traj.q.copy(), self.control_epoch
+
+    def _look_at_taken(self, target: np.ndarray) -> bool:
+        """Refuse a look-at under a latched e-stop; True when a recovery under way takes its target
+        (on its way back, the newer target follows the recovery), so nothing is left to plan."""
+        if self.sup.estop.active:
+            raise safety.SafetyError("look_at refused: e-stop is latched", "estop")
+        if self.recovery is not None:
+            self.recovery.look_target = target
+            return True
+        return False
 
     def plan_look_at(self, target_world: np.ndarray, q: np.ndarray) -> recovery.RecoveryPlan | None:
         """The joint-space move a look-at from joints ``q`` starts with (a look move or a recovery),
@@ -479,10 +486,7 @@ class RobotController:
             self.pending_events.append(("look_at", f"look at {self._target_text(target_world)} dropped: "
                                         "another command came while it was planned"))
             return
-        if self.sup.estop.active:
-            raise safety.SafetyError("look_at refused: e-stop is latched", "estop")
-        if self.recovery is not None:
-            self.recovery.look_target = target_world
+        if self._look_at_taken(target_world):
             return
         if np.max(np.abs(self.traj.q - q_planned)) > math.radians(LOOK_REPLAN_DEG):
             plan = self.plan_look_at(target_world, self.traj.q.copy())
