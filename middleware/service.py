@@ -96,6 +96,13 @@ class _Pub:
         return bool(self._pub.matching_status.matching)
 
 
+def event_data(data: dict[str, Any]) -> dict[str, Any]:
+    """An Event's ``data`` as the bus carries it: scalar values as they are, anything else (a point,
+    a list of positions) as compact JSON text, so that every consumer can decode the event."""
+    return {k: v if v is None or isinstance(v, (str, bool, int, float))
+            else msgspec.json.encode(v, enc_hook=float).decode() for k, v in data.items()}
+
+
 class Service:
     """A running studio service: session, liveliness, heartbeat, safe subscriptions."""
 
@@ -212,6 +219,8 @@ class Service:
         self.session.put(key, schemas.encode(msg), congestion_control=zenoh.CongestionControl.BLOCK)
 
     def event(self, kind: str, reason: str, **fields: Any) -> schemas.Event:
+        if fields.get("data"):
+            fields["data"] = event_data(fields["data"])
         ev = schemas.Event(source=self.name, kind=kind, reason=reason, wall_time=time.time(), **fields)
         self.counters[f"events_{kind}"] += 1
         try:

@@ -110,3 +110,17 @@ def test_track2d_fields():
     assert decode(schemas.Track2D, encode(t)) == t
     with pytest.raises(MessageError, match="status"):
         decode(schemas.Track2D, encode(t).replace(b'"tracking"', b'"dancing"'))
+
+
+def test_event_data_that_is_not_scalar_goes_on_the_bus_as_json_text():
+    """A service's Event evidence may hold points and lists (the handover's ``others``, a track's
+    x, y, h); the bus carries them as JSON text, so every consumer decodes the event."""
+    import json
+
+    from middleware.service import event_data
+
+    data = event_data({"identity": 0.85, "overhead": [0.9, 0.2], "others": [[0.3, -0.2]], "none": None, "ok": True})
+    ev = schemas.Event(source="handover", kind="hold", reason="r", wall_time=0.0, data=data)
+    got = schemas.decode(schemas.Event, schemas.encode(ev)).data
+    assert got["identity"] == 0.85 and got["none"] is None and got["ok"] is True
+    assert json.loads(got["overhead"]) == [0.9, 0.2] and json.loads(got["others"]) == [[0.3, -0.2]]
