@@ -1,2 +1,2 @@
 """Benchmarks (`studio bench NAME`): each prints a table and writes bench/results/NAME.json
-in the shape of shared/BENCHMARKS.md."""
+in the shape of docs/metrics.md."""

@@ -24,7 +24,7 @@ Rows per scenario × robot (metric names in bench/schema.py, closed_loop), all f
 - evaluated frames: truth visible fraction ≥ 0.8 and sim time ≥ t_track + transition_s, where
   t_track is the camera's first ``Track2D`` with status tracking (before that no controller can
   act: start-up is the handover bench's business) and transition_s the scene's transition time
-  (its settle allowance, BENCHMARKS.md "ROI hold");
+  (its settle allowance, docs/metrics.md "ROI hold");
 - ``roi_hold_pct``: evaluated frames whose true reference point (neck, x/W, y/H) is inside the ROI;
 - ``framing_err_mean_norm``: mean distance of that point to the ROI rectangle (0 inside), in
   image-width units (the vertical part scaled by H/W);
@@ -518,10 +518,13 @@ def lens_figures(run: StudioRun, robot: str, s: Series, ev: np.ndarray, target: 
     drops = np.zeros(len(s.t), bool)
     drops[1:] = tracking[:-1] & ~tracking[1:]
     n_reach, n_have = int(reach.sum()), int(have.sum())
+    h_ok, f_ok = height_ok(s.hn, target), rel <= 0.05
     return {
         "height_reachable_frames": n_reach, "height_unreachable_frames": n_have - n_reach,
-        "height_within_10pct_reachable_pct": float(100 * height_ok(s.hn, target)[reach].mean()) if n_reach else None,
-        "focus_err_within_5pct_pct": float(100 * (rel[have] <= 0.05).mean()) if n_have else None,
+        "height_within_10pct_reachable_pct": float(100 * h_ok[reach].mean()) if n_reach else None,
+        "height_ok_reachable_frames": int(h_ok[reach].sum()),
+        "focus_err_within_5pct_pct": float(100 * f_ok[have].mean()) if n_have else None,
+        "focus_ok_frames": int(f_ok[have].sum()), "focus_frames": n_have,
         "focus_err_mean_pct": float(100 * rel[have].mean()) if n_have else None,
         "face_blur_px_p95": float(np.percentile(blur[have], 95)) if n_have else None,
         "false_losses": int((drops & vis).sum()), "visible_frames": int(vis.sum()),
@@ -551,12 +554,16 @@ def loop_rows(run: StudioRun, scenario: str, keepout_radius: float = 1.0,
             "camera": camera, "frames": int(len(s.t)),
             "evaluated_frames": n,
             "roi_hold_pct": float(100 * inside(s.u, s.v, cs.roi)[ev].mean()) if n else None,
+            "roi_hold_frames": int(inside(s.u, s.v, cs.roi)[ev].sum()),
             "framing_err_mean_norm": float(err[ev].mean()) if n else None,
             "reaction_delay_ms": float(1000 * np.median(delays)) if delays else None,
             "reaction_events": len(delays),
+            "reaction_delays_ms": [round(1000 * d, 1) for d in delays],
+            **reaction_percentiles([1000 * d for d in delays]),
             "reaction_xcorr_ms": (lambda x: None if x is None else 1000 * x)(
                 reaction_xcorr(run, robot, t_from, float(s.t[-1]) if len(s.t) else 0.0)),
             "height_within_10pct_pct": float(100 * height_ok(s.hn, cs.target_height)[ev].mean()) if n else None,
+            "height_ok_frames": int(height_ok(s.hn, cs.target_height)[ev].sum()),
             "max_joint_speed_ratio": speed, "max_joint_accel_ratio": accel,
             "limit_violations": int(recs[-1].faults - recs[0].faults) if recs else None,
             "keepout_violations": ko, "keepout_min_clearance_m": clearance if math.isfinite(clearance) else None,
@@ -567,6 +574,64 @@ def loop_rows(run: StudioRun, scenario: str, keepout_radius: float = 1.0,
         })
         plot[robot] = (s.t, err, t_from)
     return rows, plot
+
+
+def reaction_percentiles(delays_ms: list[float]) -> dict[str, float | None]:
+    return {"reaction_delay_p50_ms": float(np.percentile(delays_ms, 50)) if delays_ms else None,
+            "reaction_delay_p95_ms": float(np.percentile(delays_ms, 95)) if delays_ms else None}
+
+
+def scenario_set(scenario: str) -> str:
+    """``tuning`` / ``reporting`` for a generated scenario (by its seed), ``fixed`` for a written one."""
+    from robot_sim.generate import seed_set
+
+    stem = Path(scenario).stem
+    tail = stem.rsplit("_", 1)[-1]
+    if stem.startswith("gen_") and tail.isdigit():
+        return {"other": "fixed"}.get(seed_set(int(tail)), seed_set(int(tail)))
+    return "fixed"
+
+
+def pooled_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per robot and latency rule, every scenario's frames and events pooled: each rate with its
+    count and 95 % Wilson interval, the reaction delay's median over all events with its
+    distribution-free 95 % interval (docs/metrics.md)."""
+    out = []
+    for key in dict.fromkeys((r["robot"], r.get("latency_mode")) for r in rows):
+        rs = [r for r in rows if (r["robot"], r.get("latency_mode")) == key]
+        if len(rs) < 2:
+            continue
+        row: dict[str, Any] = {"scenario": f"all {len(rs)} scenarios", "robot": key[0], "latency_mode": key[1],
+                               "pooled": True, "scenarios": [r["scenario"] for r in rs]}
+        for name, k_col, n_col in (("roi_hold", "roi_hold_frames", "evaluated_frames"),
+                                   ("height_within_10pct", "height_ok_frames", "evaluated_frames"),
+                                   ("height_within_10pct_reachable", "height_ok_reachable_frames",
+                                    "height_reachable_frames"),
+                                   ("focus_err_within_5pct", "focus_ok_frames", "focus_frames")):
+            k, n = sum(r.get(k_col) or 0 for r in rs), sum(r.get(n_col) or 0 for r in rs)
+            lo, hi = common.wilson(k, n)
+            row.update({f"{name}_pct": 100 * k / n if n else None, k_col: k, n_col: n,
+                        f"{name}_ci95": [round(100 * lo, 2), round(100 * hi, 2)] if n else None})
+        delays = [d for r in rs for d in r.get("reaction_delays_ms") or []]
+        ci = common.median_ci(delays)
+        row.update({"reaction_events": len(delays), "reaction_delay_ms": float(np.median(delays)) if delays else None,
+                    "reaction_delay_ci95_ms": list(ci) if ci else None, **reaction_percentiles(delays)})
+        losses, vis = sum(r.get("false_losses") or 0 for r in rs), sum(r.get("visible_frames") or 0 for r in rs)
+        lo, hi = common.wilson(losses, vis)
+        row.update({"false_losses": losses, "visible_frames": vis,
+                    "false_losses_per_1000": 1000 * losses / vis if vis else None,
+                    "false_losses_per_1000_ci95": [round(1000 * lo, 2), round(1000 * hi, 2)] if vis else None})
+        for col in ("limit_violations", "keepout_violations"):
+            row[col] = sum(r.get(col) or 0 for r in rs)
+        for col in ("max_joint_speed_ratio", "max_joint_accel_ratio"):
+            row[col] = max((r[col] for r in rs if r.get(col) is not None), default=None)
+        row["frames"] = sum(r.get("frames") or 0 for r in rs)
+        row["duration_s"] = round(sum(r.get("duration_s") or 0.0 for r in rs), 2)
+        row["scenario_set"] = ",".join(sorted({r.get("scenario_set") or "fixed" for r in rs}))
+        row["perturbed"] = all(r.get("perturbed") for r in rs)
+        row["latency_true"] = all(r.get("latency_true") for r in rs)
+        out.append(row)
+    return out
 
 
 def latency_figures(run: StudioRun, since_wall: float = 0.0,
@@ -663,6 +728,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --dump: also write every TV camera image (replay with python -m bench.replay)")
     ap.add_argument("--config", type=Path, default=None, help="studio config (default deploy/studio.yaml), "
                     "e.g. deploy/studio-ptz.yaml for the PTZ head over VISCA")
+    ap.add_argument("--name", default=None, help="results file bench/results/NAME.json (default closed_loop, "
+                    "closed_loop_<config>), e.g. closed_loop_long for the long runs on generated scenarios")
     args = ap.parse_args(argv)
     from middleware.config import DEFAULT_STUDIO
 
@@ -676,29 +743,30 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-closed-loop-") as tmpd:
         tmp = Path(tmpd)
         for scenario in args.scenarios:
+            label = Path(scenario).stem  # a name, or a generated scenario's file
             robots, services, _, overrides, sc_path = studio_setup(config, tmp, scenario)
             if args.hold_angle:
                 from middleware.config import load_studio
 
-                rd = hold_angle_rundown(tmp / f"rundown_{scenario}.yaml", load_studio(config), sc_path)
+                rd = hold_angle_rundown(tmp / f"rundown_{label}.yaml", load_studio(config), sc_path)
             else:
                 rd = left_third_rundown(tmp / "rundown.yaml")
-            print(f"closed loop: {scenario}, {frames} frames (lockstep), {config}", file=sys.stderr, flush=True)
+            print(f"closed loop: {label}, {frames} frames (lockstep), {config}", file=sys.stderr, flush=True)
             run = StudioRun(services=services, lockstep=True, scenario=sc_path, frames=frames,
                             params=loop_params(sc_path, rd, args.latency, robots), robot_states="all",
-                            log_path=tmp / f"{scenario}.log",
+                            log_path=tmp / f"{label}.log",
                             base_config=config, studio_overrides=overrides, perturb=perturb_of(args),
-                            **_frame_dump(args, scenario, config))
-            run_studio(run, args.wall_budget_s, scenario)
-            r, plots[scenario] = loop_rows(run, scenario, robots=robots)
+                            **_frame_dump(args, label, config))
+            run_studio(run, args.wall_budget_s, label)
+            r, plots[label] = loop_rows(run, label, robots=robots)
             for row in r:
-                row.update(latency_columns(args.latency), perturbed=not args.exact,
-                           **track_latency(run, row["camera"]))
+                row.update(latency_columns(args.latency), perturbed=not args.exact, scenario_set=scenario_set(scenario),
+                           duration_s=row["sim_s"], **track_latency(run, row["camera"]))
             if args.dump:
-                dump_recording(run, args.dump / f"closed_loop_{Path(scenario).stem}.pkl")
+                dump_recording(run, args.dump / f"closed_loop_{label}.pkl")
             rows += r
-            runs_info[scenario] = {"wall_s": round(run.wall_s, 1), "frames": run.frames_seen,
-                                   "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()}}
+            runs_info[label] = {"wall_s": round(run.wall_s, 1), "frames": run.frames_seen,
+                                "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()}}
             renderer = renderer or _renderer(run)
             run.cleanup()
         latency = {}
@@ -710,6 +778,8 @@ def main(argv: list[str] | None = None) -> int:
                                               "latency_frame_to_command_p99_ms": None}))
     if args.hold_angle:
         name += "_hold_angle"
+    name = args.name or name
+    rows += pooled_rows(rows)
     plot_framing(plots, args.out / f"{name}_framing.png")
     path = common.write(name, rows, {"quick": args.quick, "perturbed": not args.exact, "latency": args.latency,
                                      "frames": frames, "realtime_s": rt_s,

@@ -1,8 +1,9 @@
-"""Shared benchmark plumbing: the JSON shape of shared/BENCHMARKS.md, machine facts, tables."""
+"""Shared benchmark plumbing: the JSON shape of docs/metrics.md, machine facts, tables, intervals."""
 from __future__ import annotations
 
 import datetime as _dt
 import json
+import math
 import os
 import platform
 from pathlib import Path
@@ -23,6 +24,29 @@ def single_thread() -> None:
         cv2.setNumThreads(1)
     except ImportError:
         pass
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion k / n (fractions; NaN for n = 0)."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def median_ci(values: Iterable[float], z: float = 1.96) -> tuple[float, float] | None:
+    """Distribution-free 95 % interval of the median: the order statistics at n/2 ∓ z·√n/2
+    (the binomial's normal approximation); None below 6 values, where no such interval exists."""
+    x = sorted(values)
+    n = len(x)
+    if n < 6:
+        return None
+    lo = max(0, int(math.floor(n / 2 - z * math.sqrt(n) / 2)))
+    hi = min(n - 1, int(math.ceil(n / 2 + z * math.sqrt(n) / 2)) - 1)
+    return (x[lo], x[hi])
 
 
 def cpu_name() -> str:

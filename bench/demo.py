@@ -13,7 +13,7 @@ Per robot camera (rows; metric names in bench/schema.py, demo), all from the tru
 - ``takes``: scenes taken while the camera was in the scene; ``takes_settled_pct``: share of them
   in which the camera settled before the next take (or the run's end): the presenter visible
   (≥ 0.3) with the true reference point inside the scene's ROI and h within ±10 % of its target
-  height (BENCHMARKS.md "settled") without a break for ``HOLD_S``; ``settle_p50_s`` /
+  height (docs/metrics.md "settled") without a break for ``HOLD_S``; ``settle_p50_s`` /
   ``settle_p95_s``: take to settled, sim seconds, over the settled takes;
 - ``losses``: the tracker's status going from tracking to anything else;
 - ``settled_onair_pct``: share of on-air sim time (from the first take on) in which the camera is

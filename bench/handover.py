@@ -48,7 +48,7 @@ controller's watchdog and the handover act on):
   tracking with its neck point more than 1.0·h_true from the true one (it follows something else);
 - ``startup_s`` (``startup_random`` only): sim time from frame 0 until the camera frames the
   presenter — from then on, for a full 1.0 s inside the run, she is visible (≥ 0.8) and the true
-  reference point stays inside the scene's ROI with h within ±10 % of the target (BENCHMARKS.md
+  reference point stays inside the scene's ROI with h within ±10 % of the target (docs/metrics.md
   "settled"; bench/rundown.py ``settle_time`` with ``strict``). A run that ends before such a
   second has passed scores "not settled": null, ``startup_not_settled`` true, counted in
   ``startup_failures``.
@@ -72,11 +72,12 @@ import numpy as np
 import yaml
 
 from bench import common
+from bench import handover_long as hg
 from bench import handover_lookalike as hl
 from bench.closed_loop import (LOOP_SERVICES, ROBOTS, _renderer, camera_scene, height_ok, inside, loop_params,
                                run_studio, truth_series, write_rundown)
 from bench.harness import StudioRun, add_exact_flag, perturb_of
-from bench.rundown import settle_time
+from bench.rundown import SCENES, bench_rundown, settle_samples, settle_time
 
 CENTRE = [0.40, 0.30, 0.60, 0.48]
 TARGET = 0.18
@@ -88,10 +89,10 @@ RANDOM_SPREAD_DEG = (50.0, 20.0, 20.0, 45.0, 30.0, 45.0)
 # (scenario, default frames, quick frames): spans that hold the scenario's loss and return events
 SCENARIOS = (("partial_occlusion", 275, 175), ("leave_and_return", 475, 150),
              ("distractor_crossing", 475, 125), ("startup_random", 175, 100), ("startup_parked", 225, 150),
-             ("lookalike", None, None))
+             ("lookalike", None, None), ("generated", None, None))
 DEFAULT_SCENARIOS = ("partial_occlusion", "leave_and_return", "distractor_crossing", "startup_random")
 STARTUP_SCENARIOS = ("startup_random", "startup_parked")
-FAMILIES = ("startup_parked", "lookalike")  # one generated run per seed (--seeds)
+FAMILIES = ("startup_parked", "lookalike", "generated")  # one generated run per seed (--seeds)
 # the parked-pose family: joint 1 this far from home (either side), the other joints within this of home
 PARKED_J1_DEG = (120.0, 180.0)
 PARKED_SPREAD_DEG = (0.0, 30.0, 30.0, 45.0, 30.0, 45.0)
@@ -269,7 +270,7 @@ def _percentile_or_none(t: np.ndarray, q: float) -> float | None:
 
 def startup_ok(s, roi, target) -> np.ndarray:
     """Frames on which the camera frames the presenter: she is visible (≥ VISIBLE) and the true
-    reference point is inside the ROI with h within ±10 % of the target (BENCHMARKS.md "settled")."""
+    reference point is inside the ROI with h within ±10 % of the target (docs/metrics.md "settled")."""
     return (s.vis >= VISIBLE) & inside(s.u, s.v, roi) & height_ok(s.hn, target)
 
 
@@ -348,6 +349,7 @@ def camera_rows(run: StudioRun, scenario: str) -> list[dict[str, Any]]:
                "loss_delay_frames": int(max(delays)) if delays else None,
                "loss_delay_mean_frames": float(np.mean(delays)) if delays else None,
                "loss_events": len(delays), "loss_missed": missed, "loss_early": early,
+               "loss_delays_frames": [int(d) for d in delays],
                "false_loss_per_1000": 1000.0 * false_losses / n_vis if n_vis else None,
                "false_losses": false_losses, "visible_frames": n_vis,
                "false_loss_on_target_per_1000": 1000.0 * false_on_target / n_vis if n_vis else None,
@@ -355,6 +357,8 @@ def camera_rows(run: StudioRun, scenario: str) -> list[dict[str, Any]]:
                "reacquire_s": max(reacq) if reacq else None,
                "reacquire_mean_s": float(np.mean(reacq)) if reacq else None,
                "reacquire_events": len(reacq), "reacquire_failures": reacq_fail,
+               "reacquire_events_s": [round(x, 3) for x in reacq],
+               "false_losses_on_target": false_on_target,
                "wrong_target_locks": locks,
                "tracking_pct": float(100 * tracking.mean()) if n else None,
                "startup_s": None}
@@ -381,8 +385,11 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"of {', '.join(s for s, _, _ in SCENARIOS)} (default: all but startup_parked)")
     ap.add_argument("--seed", type=int, default=3, help="seed of the random start-up poses")
     ap.add_argument("--seeds", type=seed_list, default=seed_list("100000-100019"),
-                    help="startup_parked and lookalike: one run per seed, e.g. 0-4 (tuning set) or "
-                         "100000-100019 (reporting set, the default); robot_sim.generate's sets")
+                    help="startup_parked, lookalike and generated: one run per seed, e.g. 0-4 (tuning set) "
+                         "or 100000-100019 (reporting set, the default); robot_sim.generate's sets")
+    ap.add_argument("--kind", default=hg.KIND, help="generated: the scenarios' kind (studio scenario generate "
+                    f"--kind; default {hg.KIND}); each run lasts the scenario's 60 s, with run-down takes "
+                    f"every {hg.TAKE_PERIOD_S:.0f} s")
     ap.add_argument("--out", type=Path, default=common.RESULTS)
     ap.add_argument("--wall-budget-s", type=float, default=900.0, help="per scenario run")
     ap.add_argument("--dump", type=Path, default=None, help="also pickle each run's recording here (diagnosis)")
@@ -408,6 +415,7 @@ def main(argv: list[str] | None = None) -> int:
         if scenario not in spans:
             ap.error(f"unknown scenario {scenario!r}; known: {', '.join(spans)}")
     rows, parked, lookalike, info, renderer, reruns = [], [], [], {}, None, []
+    long_rows, long_samples = [], []
     with tempfile.TemporaryDirectory(prefix="bench-handover-") as tmpd:
         tmp = Path(tmpd)
         rd = centre_rundown(tmp / "rundown.yaml")
@@ -420,15 +428,22 @@ def main(argv: list[str] | None = None) -> int:
                     path = str(parked_pose_scenario(tmp / f"{name}.yaml", seed))
                 elif scenario == "lookalike":
                     path = str(hl.scenario(tmp / f"{name}.yaml", seed))
+                elif scenario == "generated":
+                    path = str(hg.scenario(tmp / f"{name}.yaml", seed, args.kind))
                 else:
                     path = scenario
-                frames = spans[scenario] or lookalike_span(path, args.quick)
+                frames = spans[scenario] or (generated_span(path) if scenario == "generated"
+                                             else lookalike_span(path, args.quick))
                 for attempt in range(1, PARKED_ATTEMPTS + 1):
                     print(f"handover: {name}, {frames} frames (lockstep)", file=sys.stderr, flush=True)
+                    show = rd if scenario != "generated" else bench_rundown(tmp / "rundown_long.yaml")
                     run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=frames,
-                                    params=merge_params(merge_params(loop_params(path, rd), LOCKSTEP_ALL), overrides),
+                                    params=merge_params(merge_params(loop_params(path, show), LOCKSTEP_ALL), overrides),
                                     log_path=tmp / f"{name}.log", perturb=perturb_of(args),
                                     robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
+                    takes = hg.Takes(hg.take_plan(frames / run.fps))
+                    if scenario == "generated":
+                        run.on_frame(takes)
                     run_studio(run, args.wall_budget_s, name)
                     faults = [e.reason for e in run.events_of("fault", "launcher")]
                     # the sim's own exit at the run's end is a fault to the launcher too: only a run
@@ -451,6 +466,12 @@ def main(argv: list[str] | None = None) -> int:
                 elif scenario == "lookalike":
                     lookalike += [{**r, "attempt": attempt, "launcher_faults": len(faults)}
                                   for r in hl.rows_of(run, seed, path, camera_rows, truth_series)]
+                elif scenario == "generated":
+                    r, x = hg.rows_of(run, seed, args.kind, camera_rows, settle_samples, takes,
+                                      perturbed=not args.exact, latency_true=True)
+                    long_rows += [{**row, "attempt": attempt, "launcher_faults": len(faults),
+                                   "hook_errors": len(run.hook_errors)} for row in r]
+                    long_samples += x
                 else:
                     parked += [{**r, "attempt": attempt, "launcher_faults": len(faults)}
                                for r in parked_rows(run, seed, path)]
@@ -483,7 +504,26 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print(common.table([summary], hl.SUMMARY_COLUMNS))
         print(f"\nwritten {path}")
+    if long_rows:
+        summary = hg.summary(long_rows, long_samples)
+        path = common.write("handover_long", long_rows + summary,
+                            {**options, "seeds": args.seeds, "kind": args.kind, "reruns": reruns,
+                             "take_period_s": hg.TAKE_PERIOD_S, "take_sequence": list(hg.TAKE_SEQUENCE),
+                             "scenes": {k: {"roi": v[0], "target_height": v[1]} for k, v in SCENES.items()},
+                             "take_samples": long_samples}, renderer, out_dir=args.out)
+        print(common.table(long_rows, hg.COLUMNS))
+        print()
+        print(common.table(summary, hg.SUMMARY_COLUMNS))
+        print(f"\nwritten {path}")
     return 0
+
+
+def generated_span(path: str) -> int:
+    """Frames of one long run: the generated scenario's whole duration."""
+    from robot_sim.scenario import load_scenario
+
+    sc = load_scenario(path)
+    return int(round(sc.duration_s * sc.fps))
 
 
 def lookalike_span(path: str, quick: bool) -> int:

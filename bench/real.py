@@ -447,7 +447,7 @@ def metrics(res: dict, seq: Sequence) -> dict:
         "frames": n_vis,
         "stays_on": hits,
         "stays_on_pct": 100.0 * hits / n_vis if n_vis else None,
-        "stays_on_ci95": list(_wilson(hits, n_vis)),
+        "stays_on_ci95": _wilson_pct(hits, n_vis),
         "center_err_mean_boxh": float(np.mean(errs)) if errs else None,
         "first_loss_frame": int(miss[0]) + 1 if len(miss) else None,  # 1-based frame number
         "held_lost_while_visible_s": longest / seq.fps,
@@ -458,15 +458,11 @@ def metrics(res: dict, seq: Sequence) -> dict:
     }
 
 
-def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson interval of a proportion k/n, in percent."""
+def _wilson_pct(k: int, n: int) -> list[float]:
+    """95 % Wilson interval of k/n in percent (0–100 when nothing was visible)."""
     if n == 0:
-        return (0.0, 100.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    r = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (round(100 * max(0.0, c - r), 2), round(100 * min(1.0, c + r), 2))
+        return [0.0, 100.0]
+    return [round(100 * v, 2) for v in common.wilson(k, n)]
 
 
 # --------------------------------------------------------------------------- report
@@ -647,8 +643,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.min_size:
         rows = min_size_rows()
         Path(args.out).mkdir(parents=True, exist_ok=True)
-        (Path(args.out) / "real_min_size.json").write_text(json.dumps({"bench": "real-min-size", "rows": rows,
-                                                                        "machine": machine_info()}, indent=1))
+        doc = {"bench": "real-min-size", "version": 1, "machine": machine_info(),
+               "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+               "options": {"image": "skimage.data.astronaut, scaled"}, "rows": rows}
+        (Path(args.out) / "real_min_size.json").write_text(json.dumps(doc, indent=1))
         print(json.dumps(rows, indent=1))
         return 0
 

@@ -20,7 +20,7 @@ close every ``--period`` s (default 3 s; ``--quick``: left → right → wide �
 Rows per switch kind × camera (metric names in bench/schema.py, rundown): ``switches``, ``settle_p50_s``,
 ``settle_p95_s``, ``settle_failures``. Settle time = sim time from the take to the first frame from
 which the TRUE reference point stays inside the new ROI and the true h within ±10 % of the new
-target height (BENCHMARKS.md "settled") without a break for 1.0 s (or until the next take if that
+target height (docs/metrics.md "settled") without a break for 1.0 s (or until the next take if that
 comes first, ≥ 0.2 s), so an overshoot that passes through the ROI does not count; a switch not
 settled so before the next take is a failure. Percentiles over the settled switches (linear
 interpolation). Extra: ``claimed_settle_p50_s`` — the controller's
@@ -120,8 +120,10 @@ def claimed_settle(run: StudioRun, robot: str, scene_id: str, t_take: float, t_e
     return None
 
 
-def switch_rows(run: StudioRun, takes: list[tuple[float, str, str]], t_end: float) -> list[dict[str, Any]]:
-    per: dict[tuple[str, str], list[tuple[float | None, float | None]]] = {}
+def settle_samples(run: StudioRun, takes: list[tuple[float, str, str]], t_end: float) -> list[dict[str, Any]]:
+    """One sample per take and camera: the switch kind, the settle time (None: not settled before
+    the next take) and the controller's claimed one. Takes between scenes no kind names are skipped."""
+    out = []
     for robot in ROBOTS:
         camera = run.studio.robot(robot).camera.id
         s = truth_series(run, camera)
@@ -132,12 +134,23 @@ def switch_rows(run: StudioRun, takes: list[tuple[float, str, str]], t_end: floa
             until = takes[i + 1][0] if i + 1 < len(takes) else t_end
             roi, target = SCENES[new]
             ok = inside(s.u, s.v, roi) & height_ok(s.hn, target)
-            per.setdefault((kind, camera), []).append(
-                (settle_time(s.t, ok, t_take, until), claimed_settle(run, robot, new, t_take, until)))
+            out.append({"switch": kind, "camera": camera, "t_take": round(t_take, 3),
+                        "settle_s": settle_time(s.t, ok, t_take, until),
+                        "claimed_s": claimed_settle(run, robot, new, t_take, until)})
+    return out
+
+
+def switch_rows(run: StudioRun, takes: list[tuple[float, str, str]], t_end: float) -> list[dict[str, Any]]:
+    return settle_rows(settle_samples(run, takes, t_end))
+
+
+def settle_rows(samples: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per switch kind × camera: the settle percentiles over the settled switches, the failures."""
     rows = []
-    for (kind, camera), vals in sorted(per.items()):
-        st = [v for v, _ in vals if v is not None]
-        cl = [c for _, c in vals if c is not None]
+    for kind, camera in sorted({(x["switch"], x["camera"]) for x in samples}):
+        vals = [x for x in samples if (x["switch"], x["camera"]) == (kind, camera)]
+        st = [x["settle_s"] for x in vals if x["settle_s"] is not None]
+        cl = [x["claimed_s"] for x in vals if x["claimed_s"] is not None]
         rows.append({"switch": kind, "camera": camera, "switches": len(vals),
                      "settle_p50_s": float(np.percentile(st, 50)) if st else None,
                      "settle_p95_s": float(np.percentile(st, 95)) if st else None,

@@ -23,7 +23,6 @@ which tuning never saw.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,17 +42,6 @@ MATCH_MAX_ITER = 60
 # Tracking-size displacement for the one-level rows: (px, deg, scale).
 TRACKING = (4.0, 2.0, 0.02)
 FRACTIONS = (0.25, 0.5, 0.75, 1.0)
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a success rate k / n."""
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
 
 
 @dataclass(frozen=True)
@@ -137,7 +125,7 @@ def basin_rows(photos, per_photo: int, seed0: int, set_name: str) -> list[dict]:
                 ms.append(dt)
                 its.append(a.iterations)
             k = int(sum(e < CONVERGED_PX for e in errs))
-            lo, hi = wilson(k, len(pairs))
+            lo, hi = common.wilson(k, len(pairs))
             start = [esm.grid_rms(p.G_ref, p.G_true, p.region[2], p.region[3]) for p in pairs]
             rows.append({
                 "part": "align", "kind": "basin", "method": m.name, "scenario_set": set_name, "levels": 3,

@@ -267,7 +267,7 @@ def _pybullet_row(n: int, seed0: int, nominal: kin.RobotModel, set_name: str) ->
 
 
 def _row(res: list[dict], set_name: str, method: str) -> dict:
-    from bench.shot_recall import wilson
+    from bench.common import wilson
 
     n = len(res)
     ok = [r for r in res if r["converged"]]

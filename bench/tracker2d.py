@@ -5,7 +5,7 @@ on every robot TV camera, initialized from the same truth on the first frame whe
 sees the presenter (visible fraction ≥ 0.8; usually frame 0), with one thread
 everywhere (the process is pinned to one CPU; cv2.setNumThreads(1); OMP/OPENBLAS/numba threads 1).
 
-Methods (names of shared/BENCHMARKS.md):
+Methods (the benches' method names, docs/metrics.md):
   ccd_kalman       ours: CCD on the omega contour + Kalman filter (services/person_tracker)
   opencv_mil       cv2.TrackerMIL
   opencv_camshift  cv2.CamShift on the hue back-projection of the first-frame box

@@ -1,6 +1,6 @@
 """Ground truth: the presenter's reference pose and visible fraction per camera.
 
-Definitions (also in robot_sim/README.md; shared with every benchmark via shared/BENCHMARKS.md):
+Definitions (also in robot_sim/README.md; shared with every benchmark, docs/metrics.md):
 
 - 3D landmarks of the presenter's body model: the shoulder points S_l, S_r (outer ends of the
   shoulder line, at shoulder height 0.818 H on the torso), the neck point N = (S_l + S_r)/2 (on

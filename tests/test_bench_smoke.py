@@ -26,7 +26,8 @@ TINY = {
     "api": ["--quick", "--clients", "4", "--duration", "1"],
     "startup": ["--quick", "--config", "deploy/studio-1robot.yaml"],
     "closed-loop": ["--frames", "12", "--scenarios", "greenwall_walk", "--realtime-s", "0"],
-    "handover": ["--frames", "12", "--scenarios", "startup_random"],
+    # a written scenario and the long-run family's generated one (handover_long.json beside it)
+    "handover": ["--frames", "12", "--scenarios", "startup_random", "generated", "--seeds", "0"],
     "rundown": ["--quick", "--period", "0.5"],
     "demo": ["--minutes", "0.25"],
     "real": ["--methods", "ccd_kalman", "static", "--subset", "reporting"],  # on a generated sequence
@@ -80,6 +81,8 @@ def test_bench_runs_and_writes_the_documented_metrics(name, tmp_path):
     path = tmp_path / "results" / f"{name.replace('-', '_')}.json"
     assert path.is_file(), r.stderr[-2000:]
     assert check_file(path) == []
+    if name == "handover":
+        assert check_file(tmp_path / "results" / "handover_long.json") == []
 
 
 def test_every_bench_has_a_smoke_run():

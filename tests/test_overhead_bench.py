@@ -1,4 +1,4 @@
-"""Scoring of `studio bench overhead` (BENCHMARKS.md overhead metrics), on scripted estimates."""
+"""Scoring of `studio bench overhead` (its overhead metrics, bench/overhead.py), on scripted estimates."""
 from bench import overhead as bo
 
 
