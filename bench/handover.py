@@ -74,8 +74,8 @@ import yaml
 from bench import common
 from bench import handover_long as hg
 from bench import handover_lookalike as hl
-from bench.closed_loop import (LOOP_SERVICES, ROBOTS, _renderer, camera_scene, height_ok, inside, loop_params,
-                               run_studio, truth_series, write_rundown)
+from bench.closed_loop import (LOOP_SERVICES, ROBOTS, _renderer, camera_scene, height_ok, inside, latency_arg,
+                               latency_columns, loop_params, run_studio, truth_series, write_rundown)
 from bench.harness import StudioRun, add_exact_flag, perturb_of
 from bench.rundown import SCENES, bench_rundown, settle_samples, settle_time
 
@@ -399,6 +399,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="override a service param for the runs (YAML value; repeatable), "
                          "e.g. tracker_cam1.ego_motion=true")
     ap.add_argument("--frames", type=int, default=None, help="override every scenario's span (diagnosis)")
+    ap.add_argument("--latency", type=latency_arg, default="measured",
+                    help="lockstep: when a track takes effect in the controllers' sim time — measured (default), "
+                         "zero, or a fixed number of seconds (deterministic whatever the machine's load); "
+                         "docs/lockstep.md")
     args = ap.parse_args(argv)
     try:
         overrides = parse_params(args.param)
@@ -438,7 +442,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"handover: {name}, {frames} frames (lockstep)", file=sys.stderr, flush=True)
                     show = rd if scenario != "generated" else bench_rundown(tmp / "rundown_long.yaml")
                     run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=frames,
-                                    params=merge_params(merge_params(loop_params(path, show), LOCKSTEP_ALL), overrides),
+                                    params=merge_params(merge_params(loop_params(path, show, args.latency), LOCKSTEP_ALL), overrides),
                                     log_path=tmp / f"{name}.log", perturb=perturb_of(args),
                                     robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
                     takes = hg.Takes(hg.take_plan(frames / run.fps))
@@ -468,7 +472,7 @@ def main(argv: list[str] | None = None) -> int:
                                   for r in hl.rows_of(run, seed, path, camera_rows, truth_series)]
                 elif scenario == "generated":
                     r, x = hg.rows_of(run, seed, args.kind, camera_rows, settle_samples, takes,
-                                      perturbed=not args.exact, latency_true=True)
+                                      perturbed=not args.exact, latency=latency_columns(args.latency))
                     long_rows += [{**row, "attempt": attempt, "launcher_faults": len(faults),
                                    "hook_errors": len(run.hook_errors)} for row in r]
                     long_samples += x
@@ -480,7 +484,8 @@ def main(argv: list[str] | None = None) -> int:
                               "events": _event_counts(run)}
                 renderer = renderer or _renderer(run)
                 run.cleanup()
-    options = {"quick": args.quick, "perturbed": not args.exact, "spans_frames": spans, "seed": args.seed,
+    options = {"quick": args.quick, "perturbed": not args.exact, "latency": args.latency,
+               "spans_frames": spans, "seed": args.seed,
                "roi": CENTRE, "target_height": TARGET, "params": overrides, "runs": info}
     if rows:
         path = common.write("handover", rows, options, renderer, out_dir=args.out)

@@ -3,7 +3,8 @@
 One run of the whole studio per seed of ``studio scenario generate --seed N --kind KIND``
 (``--kind``, default ``mixed``: a presenter nobody measured walking up to 1.5 m/s, turning,
 sitting; props and occluders; distractors, some in her clothes; light cues), for the scenario's
-whole 60 s, perturbed and latency-true like every bench here. The show on air is the run-down
+whole 60 s, perturbed and latency-true (``--latency``: measured by default, or a fixed latency
+that does not depend on the machine's load, docs/lockstep.md). The show on air is the run-down
 bench's (bench/rundown.py): ``left`` from the start, then a take every ``TAKE_PERIOD_S`` of sim
 time through ``TAKE_SEQUENCE`` (left and right thirds, wide and close), taken by a lockstep frame
 hook. So each run gives two families of figures at once, from the same frames:
@@ -86,13 +87,13 @@ def reanchors(run, camera: str) -> int:
 
 
 def rows_of(run, seed: int, kind: str, camera_rows, settle_samples, takes: Takes, perturbed: bool,
-            latency_true: bool) -> tuple[list, list]:
+            latency: dict[str, Any]) -> tuple[list, list]:
     """(per-camera handover rows, per-take settle samples) of one run."""
     from robot_sim.generate import seed_set
 
     rows = [{**r, "seed": seed, "seed_set": seed_set(seed), "scenario_set": seed_set(seed), "kind": kind,
              "reanchors": reanchors(run, r["camera"]), "duration_s": round(r["frames"] / run.fps, 2),
-             "perturbed": perturbed, "latency_true": latency_true,
+             "perturbed": perturbed, **latency,
              "false_loss_per_1000_upper95": _per_1000(r["false_losses"], r["visible_frames"])[1][1]
              if r["visible_frames"] else None}
             for r in camera_rows(run, f"gen_{kind}_{seed}")]
@@ -133,6 +134,8 @@ def summary(rows: list[dict[str, Any]], samples: list[dict[str, Any]]) -> list[d
             "seed_sets": ",".join(sorted({r["seed_set"] for r in rs})), "kind": rs[0]["kind"] if rs else None,
             "scenario_set": ",".join(sorted({r["scenario_set"] for r in rs})),
             "perturbed": all(r["perturbed"] for r in rs), "latency_true": all(r["latency_true"] for r in rs),
+            "latency_mode": ",".join(sorted({str(r.get("latency_mode")) for r in rs})),
+            "latency_fixed_ms": rs[0].get("latency_fixed_ms") if rs else None,
             "duration_s": round(sum(r["duration_s"] for r in rs), 2),
             "frames": sum(r["frames"] for r in rs), "visible_frames": vis,
             "loss_events": len(delays), "loss_delay_p95_frames": _p(delays, 95),
