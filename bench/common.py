@@ -66,6 +66,28 @@ def machine(renderer: str | None = None) -> dict[str, Any]:
     return m
 
 
+REPO = Path(__file__).resolve().parent.parent
+
+
+def portable(value: Any) -> Any:
+    """``value`` with every absolute path in its strings made machine-independent: a path inside
+    the repository by its repository path, any other by what it is (a results file names no
+    folder of the machine it ran on)."""
+    if isinstance(value, dict):
+        return {k: portable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [portable(v) for v in value]
+    if isinstance(value, Path):
+        value = str(value)
+    if isinstance(value, str) and value.startswith("/"):
+        p = Path(value)
+        try:
+            return str(p.resolve().relative_to(REPO))
+        except ValueError:
+            return "a path outside the repository"
+    return value
+
+
 def write(bench: str, rows: list[dict[str, Any]], options: dict[str, Any], renderer: str | None = None,
           out_dir: Path | None = None) -> Path:
     doc = {
@@ -73,7 +95,7 @@ def write(bench: str, rows: list[dict[str, Any]], options: dict[str, Any], rende
         "version": 1,
         "created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "machine": machine(renderer),
-        "options": options,
+        "options": portable(options),
         "rows": rows,
     }
     out = (out_dir or RESULTS)

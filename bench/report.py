@@ -45,6 +45,15 @@ COLUMNS = {
     "handover_parked": ["scenario", "seed", "camera", "robot", "j1_deg", "outside_box", "recovery_end_s", "startup_s",
                         "startup_p95_s", "startup_max_s", "within_bar", "recovery_limit_violations",
                         "recovery_keepout_violations", "limit_violations", "keepout_violations"],
+    "closed_loop_long": ["scenario", "robot", "evaluated_frames", "roi_hold_pct", "roi_hold_ci95",
+                         "height_within_10pct_pct", "height_within_10pct_ci95", "reaction_events",
+                         "reaction_delay_p50_ms", "reaction_delay_ci95_ms", "false_losses", "visible_frames",
+                         "limit_violations", "keepout_violations", "track_latency_p50_ms"],
+    "handover_long": ["scenario", "seed", "camera", "visible_frames", "loss_events", "loss_delay_frames",
+                      "loss_delay_p95_frames", "loss_early", "false_losses", "false_loss_per_1000",
+                      "false_loss_per_1000_upper95", "reacquire_events", "reacquire_p95_s", "reacquire_failures",
+                      "wrong_target_locks", "reanchors", "takes", "settle_p50_s", "settle_p95_s", "settle_failures",
+                      "settle_p95_with_failures_s"],
     "handover_lookalike": ["scenario", "seed", "camera", "crossings", "wrong_target_locks", "false_losses",
                            "reacquire_s", "overhead_err_max_cm", "overhead_tracking_far_frames", "ambiguous_s",
                            "crossings_within_30cm_or_ambiguous"],
@@ -58,7 +67,10 @@ COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml",
             "closed_loop_hold_angle": "closed-loop --scenarios approach_straight --hold-angle --frames 350 --realtime-s 0",
             "shot_recall": "shot_recall",
             "handover_parked": "handover --scenarios startup_parked --seeds 100000-100019",
-            "handover_lookalike": "handover --scenarios lookalike --seeds 100007-100013"}
+            "handover_lookalike": "handover --scenarios lookalike --seeds 100007-100013",
+            "closed_loop_long": ("closed-loop --scenarios data/scenarios/gen_mixed_100100.yaml … gen_mixed_100109.yaml "
+                                 "--frames 1500 --realtime-s 0 --name closed_loop_long"),
+            "handover_long": "handover --scenarios generated --seeds 100100-100109 --latency 0.06"}
 
 
 def command(name: str) -> str:

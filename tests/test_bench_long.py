@@ -88,3 +88,13 @@ def test_handover_summary_pools_events_and_counts_unsettled_takes_above_any_bar(
     assert c1["settle_p95_with_failures_s"] is None  # the p95 falls on the take that never settled
     assert by["cam2"]["settle_p95_with_failures_s"] == 0.8
     assert by["all"]["visible_frames"] == 2500 and by["all"]["takes"] == 5
+
+
+def test_results_name_no_folder_of_the_machine():
+    opts = {"config": str(common.REPO / "deploy" / "studio.yaml"), "recordings": "/tmp/x/recs",
+            "scenarios": ["greenwall_walk", str(common.REPO / "data" / "scenarios" / "gen_mixed_1.yaml")],
+            "frames": 12, "nested": {"out": common.REPO / "bench" / "results"}}
+    got = common.portable(opts)
+    assert got == {"config": "deploy/studio.yaml", "recordings": "a path outside the repository",
+                   "scenarios": ["greenwall_walk", "data/scenarios/gen_mixed_1.yaml"], "frames": 12,
+                   "nested": {"out": "bench/results"}}
