@@ -16,10 +16,14 @@ the controller's workspace box, the presenter standing at a seeded mark; the row
 the start pose, whether it was outside the box, the recovery's events, and the joint-limit and
 keep-out violations of the measured joints (every 4 ms tick) during the recovery and over the run
 (keep-out: a link point within the controller's ``keepout_radius_m`` of the true presenter). A run
-in which the launcher restarted services (the box stalled them as hung: the recording ends there)
-(its recording short of the run's frames) is run again, up to ``PARKED_ATTEMPTS`` in all; the rows say which attempt they are from, the JSON's
-options list the reruns.
-Output of that family: ``bench/results/handover_parked.json`` (per-camera rows and a summary row
+in which the launcher restarted services (the box stalled them as hung, so the recording ends
+short of the run's frames) is run again, up to ``PARKED_ATTEMPTS`` in all; the rows say which
+attempt they are from, and the JSON's options list the reruns.
+``generated`` (not in the default set either): the long-run family, one 60-s run of a generated
+scenario per seed with run-down takes every 5 s (bench/handover_long.py; output
+``bench/results/handover_long.json``). Every run is latency-true (``--latency``: measured by
+default, or a fixed number of seconds; docs/lockstep.md).
+Output of the parked family: ``bench/results/handover_parked.json`` (per-camera rows and a summary row
 per robot and overall: start-up p50/p95 with counts, a run that never settled counted as above
 any bar). The trackers, the controllers, the
 overhead tracker and the handover are all lockstep consumers (the last two with ``lockstep: true``):
@@ -441,8 +445,8 @@ def main(argv: list[str] | None = None) -> int:
                 for attempt in range(1, PARKED_ATTEMPTS + 1):
                     print(f"handover: {name}, {frames} frames (lockstep)", file=sys.stderr, flush=True)
                     show = rd if scenario != "generated" else bench_rundown(tmp / "rundown_long.yaml")
-                    run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=frames,
-                                    params=merge_params(merge_params(loop_params(path, show, args.latency), LOCKSTEP_ALL), overrides),
+                    params = merge_params(merge_params(loop_params(path, show, args.latency), LOCKSTEP_ALL), overrides)
+                    run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=frames, params=params,
                                     log_path=tmp / f"{name}.log", perturb=perturb_of(args),
                                     robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
                     takes = hg.Takes(hg.take_plan(frames / run.fps))
