@@ -196,6 +196,24 @@ def test_commands_stop_start_redetect_and_refuse_a_bad_init(tracker_app, client_
     assert svc.counters["commands_wrong_camera"] == 1
 
 
+def test_a_redetect_command_detects_on_every_nth_frame_until_it_gives_up(tracker_app, client_factory, recorded_clip):
+    """No face on a plain grey frame: the command runs the detector on its first frame and then on
+    every redetect_every-th of its redetect_frames, then says it failed."""
+    clip = recorded_clip
+    test = client_factory()
+    inbox = Inbox(test)
+    svc, app = tracker_app(auto_redetect=False, redetect_frames=7, redetect_every=3)
+    routed(test, svc)
+    test.put(keys.tracker_command("cam1"), encode(TrackerCommand(camera="cam1", action="redetect")))
+    time.sleep(0.2)
+    grey = np.full_like(clip.image(0), 128)
+    for k in range(9):
+        step(test, inbox, frame_of(clip, k, image=grey))
+    assert wait_for(lambda: inbox.events_of("redetect_failed"), 3.0)
+    assert svc.counters["face_detections"] == 3  # frames 0, 3 and 6 of the command's 7
+    assert len(inbox.events_of("redetect_failed")) == 1
+
+
 def test_frame_sources_are_registered_by_type_and_checked(tracker_app):
     assert {"zenoh", "opencv"} <= set(source_types())
     with pytest.raises(ConfigError, match=r"source\.type.*unknown frame source 'firewire'"):

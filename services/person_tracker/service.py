@@ -85,7 +85,7 @@ class Params(BaseModel):
     detector: Literal["faces", "hog", "both"] = "faces"  # … with Viola–Jones faces, HOG people, or both (detect.py)
     identity_min: float = Field(0.55, ge=0.0, le=1.0)    # … a re-detection's head colours must match this well
     min_h_px: float = Field(24.0, gt=0.0)                # omega height below which the status is too_small
-    redetect_frames: int = Field(50, ge=1)               # a redetect command tries this many frames
+    redetect_frames: int = Field(50, ge=1)               # a redetect command tries over this many frames
     lost_likelihood: float = Field(0.0, ge=0.0, lt=1.0)  # > 0: tracker itself declares loss below it
     method: Literal[METHOD_NAMES] = "ccd"                # ccd | voting | fuzzy | ccd+voting (docs/cues.md)
     cues: CueParams = CueParams()                        # the cue integration's settings (docs/cues.md)
@@ -432,8 +432,12 @@ class TrackerApp:
         self._apply_commands(image, t, view)
         self._frames_seen += 1
         if self._redetect_left > 0:
+            # a re-detect command detects on its first frame and then on every redetect_every-th, as
+            # the supervisor's own re-detection does: the cascades over a whole frame cost several
+            # frame periods of CPU, and a tracker detecting on every frame holds the studio up
+            tried = self.p.redetect_frames - self._redetect_left
             self._redetect_left -= 1
-            if self._detect(image, frame, t, "command"):
+            if tried % self.p.redetect_every == 0 and self._detect(image, frame, t, "command"):
                 self._redetect_left = 0
             elif self._redetect_left == 0:
                 self.svc.event("redetect_failed", f"no frontal face in {self.p.redetect_frames} frames",
