@@ -588,7 +588,8 @@ def scenario_set(scenario: str) -> str:
     stem = Path(scenario).stem
     tail = stem.rsplit("_", 1)[-1]
     if stem.startswith("gen_") and tail.isdigit():
-        return {"other": "fixed"}.get(seed_set(int(tail)), seed_set(int(tail)))
+        which = seed_set(int(tail))
+        return "fixed" if which == "other" else which
     return "fixed"
 
 
@@ -619,8 +620,8 @@ def pooled_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         losses, vis = sum(r.get("false_losses") or 0 for r in rs), sum(r.get("visible_frames") or 0 for r in rs)
         lo, hi = common.wilson(losses, vis)
         row.update({"false_losses": losses, "visible_frames": vis,
-                    "false_losses_per_1000": 1000 * losses / vis if vis else None,
-                    "false_losses_per_1000_ci95": [round(1000 * lo, 2), round(1000 * hi, 2)] if vis else None})
+                    "false_loss_per_1000": 1000 * losses / vis if vis else None,
+                    "false_loss_per_1000_ci95": [round(1000 * lo, 2), round(1000 * hi, 2)] if vis else None})
         for col in ("limit_violations", "keepout_violations"):
             row[col] = sum(r.get(col) or 0 for r in rs)
         for col in ("max_joint_speed_ratio", "max_joint_accel_ratio"):

@@ -79,10 +79,11 @@ def portable(value: Any) -> Any:
         return [portable(v) for v in value]
     if isinstance(value, Path):
         value = str(value)
-    if isinstance(value, str) and value.startswith("/"):
-        p = Path(value)
+    # a folder of this machine, not a URL path such as an endpoint's "/console"
+    if isinstance(value, str) and value.startswith("/") and len(Path(value).parts) > 1 \
+            and Path("/", Path(value).parts[1]).is_dir():
         try:
-            return str(p.resolve().relative_to(REPO))
+            return str(Path(value).resolve().relative_to(REPO))
         except ValueError:
             return "a path outside the repository"
     return value

@@ -46,7 +46,7 @@ def test_pooled_rows_add_up_frames_and_events_per_robot():
     lo, hi = a["roi_hold_ci95"]
     assert lo < 95.0 < hi
     assert a["reaction_events"] == 3 and a["reaction_delay_ms"] == 20.0 and a["reaction_delay_p50_ms"] == 20.0
-    assert a["false_losses"] == 1 and a["visible_frames"] == 500 and a["false_losses_per_1000"] == 2.0
+    assert a["false_losses"] == 1 and a["visible_frames"] == 500 and a["false_loss_per_1000"] == 2.0
     assert a["duration_s"] == 120.0 and a["latency_true"] and a["perturbed"]
     b = pooled["rx90"]
     assert b["reaction_events"] == 0 and b["reaction_delay_ms"] is None and b["keepout_violations"] == 2
@@ -98,3 +98,4 @@ def test_results_name_no_folder_of_the_machine():
     assert got == {"config": "deploy/studio.yaml", "recordings": "a path outside the repository",
                    "scenarios": ["greenwall_walk", "data/scenarios/gen_mixed_1.yaml"], "frames": 12,
                    "nested": {"out": "bench/results"}}
+    assert common.portable({"endpoints": ["/console", "/scenes/next"]}) == {"endpoints": ["/console", "/scenes/next"]}
