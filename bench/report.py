@@ -61,7 +61,7 @@ COLUMNS = {
 
 
 # the command that writes each result (default: the name with "-" for "_")
-COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml",
+COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml --scenarios greenwall_walk",
             "closed_loop_approach": ("closed-loop --scenarios approach_straight gen_approach_100000.yaml … "
                                      "gen_approach_100005.yaml --frames 350 --realtime-s 0 --latency zero|measured"),
             "closed_loop_hold_angle": "closed-loop --scenarios approach_straight --hold-angle --frames 350 --realtime-s 0",

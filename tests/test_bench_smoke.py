@@ -108,3 +108,11 @@ def test_the_checker_fails_on_a_renamed_metric(tmp_path):
     assert problems(doc) == ["rows[0].roi_hold_pct is the number '97.5' in a string"]
     assert "no rows" in problems({**doc, "rows": []})
     assert any("missing top-level key 'machine'" in p for p in problems({k: v for k, v in doc.items() if k != "machine"}))
+
+
+def test_every_committed_result_has_the_documented_shape():
+    """The figures the README quotes are in bench/results in the shape the checker knows."""
+    results = sorted((REPO / "bench" / "results").glob("*.json"))
+    assert results
+    bad = {p.name: check_file(p) for p in results if check_file(p)}
+    assert bad == {}
