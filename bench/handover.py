@@ -449,8 +449,8 @@ def main(argv: list[str] | None = None) -> int:
                     run = StudioRun(services=LOOP_SERVICES, lockstep=True, scenario=path, frames=frames, params=params,
                                     log_path=tmp / f"{name}.log", perturb=perturb_of(args),
                                     robot_states="all" if seed is not None else "frame", **_frame_dump(args, name))
-                    takes = hg.Takes(hg.take_plan(frames / run.fps))
-                    if scenario == "generated":
+                    if scenario == "generated":  # the long-run family's show: takes by a frame hook
+                        takes = hg.Takes(hg.take_plan(frames / run.fps))
                         run.on_frame(takes)
                     run_studio(run, args.wall_budget_s, name)
                     faults = [e.reason for e in run.events_of("fault", "launcher")]
