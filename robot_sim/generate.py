@@ -18,7 +18,9 @@ What a scenario draws (``kind`` narrows it):
   config still says 1.78 m and its own colours, as a studio's config is not the person on air;
 - her script: stands, walks at 0.3–1.5 m/s through 2–5 waypoints in the area the cameras frame,
   turns, gestures, sits and stands up;
-- props and occluders: 0–3 flats, columns or plants between her paths and the robots;
+- props and occluders: 0–3 flats, columns or plants between her paths and the robots, each
+  footprint ``PROP_CLEARANCE_M`` clear of every path she or a distractor walks (nobody walks
+  through a column; a prop that finds no clear place in ``PROP_TRIES`` draws is left out);
 - distractors: 0–2 people crossing, one of them possibly in her clothes;
 - light cues: 0–3 changes of intensity, colour or key-light direction.
 
@@ -52,6 +54,13 @@ DURATION_S = 60.0
 AREA_X = (-1.6, 1.6)
 AREA_Y = (-0.6, 1.8)
 SET_GREY = (0.22, 0.22, 0.24)
+# a prop's footprint stays this far from every path a person walks: half a presenter's shoulders
+# with her arms (0.25 m) and a margin
+PROP_CLEARANCE_M = 0.45
+PROP_TRIES = 50
+# footprint radius of a prop kind about its centre (world.py: a column's radius, a plant's widest
+# foliage at scale 1); a flat is its face, a segment, thickened by half its depth
+PROP_RADIUS_M = {"column": 0.25, "plant": 0.35, "flat": 0.03}
 
 
 def seed_set(seed: int) -> str:
@@ -169,15 +178,59 @@ def _lookalike_presenter(rng: np.random.Generator, start: list[float]) -> list[d
         {"action": "stand", "duration_s": 60.0}]
 
 
-def _props(rng: np.random.Generator, n: int) -> list[dict]:
+def _walk_points(start: list[float], script: list[dict]) -> list[list[float]]:
+    """The corners of a person's floor path: the start and every walk's waypoints, in order."""
+    pts = [start]
+    for step in script:
+        if step["action"] == "walk":
+            pts += step["path"] if "path" in step else [step["to"]]
+    return pts
+
+
+def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = 0.0 if not ab.any() else float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab)))
+
+
+def _segment_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> float:
+    """Distance between the floor segments ab and cd (0 where they cross)."""
+    def side(p, q, r):
+        return float(np.sign((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])))
+    if side(a, b, c) * side(a, b, d) < 0 and side(c, d, a) * side(c, d, b) < 0:
+        return 0.0
+    return min(_point_segment(c, a, b), _point_segment(d, a, b), _point_segment(a, c, d), _point_segment(b, c, d))
+
+
+def _clearance(prop: dict, paths: list[list[list[float]]]) -> float:
+    """How far the prop's footprint is from the nearest of ``paths`` (each a list of corners)."""
+    centre = np.asarray(prop["xy"], float)
+    half = prop["size"][0] / 2 if prop["kind"] == "flat" else 0.0
+    yaw = math.radians(prop["yaw_deg"])
+    u = np.array([math.cos(yaw), math.sin(yaw)]) * half
+    best = math.inf
+    for path in paths:
+        corners = [np.asarray(q, float) for q in path]
+        for a, b in zip(corners, corners[1:] or corners):
+            best = min(best, _segment_distance(centre - u, centre + u, a, b))
+    return best - PROP_RADIUS_M[prop["kind"]]
+
+
+def _props(rng: np.random.Generator, n: int, paths: list[list[list[float]]]) -> list[dict]:
+    """Up to ``n`` props, each drawn again until it stands ``PROP_CLEARANCE_M`` clear of ``paths``."""
     out = []
     for _ in range(n):
         kind = str(rng.choice(["flat", "column", "plant"]))
-        xy = [round(float(rng.uniform(-1.8, 1.8)), 2), round(float(rng.uniform(-1.4, 0.0)), 2)]
-        p: dict[str, Any] = {"kind": kind, "xy": xy, "yaw_deg": round(float(rng.uniform(-30, 30)), 1)}
-        if kind == "flat":
-            p["size"] = [round(float(rng.uniform(0.4, 1.0)), 2), 0.06, round(float(rng.uniform(1.6, 2.2)), 2)]
-        out.append(p)
+        size = ([round(float(rng.uniform(0.4, 1.0)), 2), 0.06, round(float(rng.uniform(1.6, 2.2)), 2)]
+                if kind == "flat" else None)
+        for _ in range(PROP_TRIES):
+            xy = [round(float(rng.uniform(-1.8, 1.8)), 2), round(float(rng.uniform(-1.4, 0.0)), 2)]
+            p: dict[str, Any] = {"kind": kind, "xy": xy, "yaw_deg": round(float(rng.uniform(-30, 30)), 1)}
+            if size is not None:
+                p["size"] = size
+            if _clearance(p, paths) >= PROP_CLEARANCE_M:
+                out.append(p)
+                break
     return out
 
 
@@ -218,13 +271,14 @@ def generate(seed: int, kind: str = "mixed") -> dict[str, Any]:
             t += float(rng.uniform(14.0, 20.0))
     else:
         script = _presenter_script(rng, start)
-    if kind in ("mixed", "occlusion"):
-        props = _props(rng, int(rng.integers(1, 4)) if kind == "occlusion" else int(rng.integers(0, 3)))
     if kind == "mixed":
         for _ in range(int(rng.integers(0, 3))):
             looks = dict(me, face="astronaut_mirrored") if rng.uniform() < 0.3 else _appearance(rng) | {"face": "none"}
             distractors.append(_crossing(rng, looks, _point(rng), float(rng.uniform(-1.0, 1.0)),
                                          float(rng.uniform(3.0, 40.0))))
+    if kind in ("mixed", "occlusion"):
+        paths = [_walk_points(start, script)] + [_walk_points(o["start"], o["script"]) for o in distractors]
+        props = _props(rng, int(rng.integers(1, 4)) if kind == "occlusion" else int(rng.integers(0, 3)), paths)
     if kind in ("mixed", "lights"):
         cues = _light_cues(rng, int(rng.integers(1, 4)) if kind == "lights" else int(rng.integers(0, 3)))
     data = {

@@ -67,6 +67,49 @@ def test_lookalikes_wear_her_clothes_and_cross_close_in_front():
     assert crossings >= 20
 
 
+def _floor_points(start, script, step=0.02):
+    """Points every 2 cm along a person's floor path (independent of the generator's geometry)."""
+    corners = [start] + [q for s in script if s["action"] == "walk" for q in (s.get("path") or [s["to"]])]
+    out = [np.array(start, float)]
+    for a, b in zip(corners, corners[1:]):
+        a, b = np.array(a, float), np.array(b, float)
+        n = max(1, int(np.linalg.norm(b - a) / step))
+        out += [a + (b - a) * k / n for k in range(1, n + 1)]
+    return np.array(out)
+
+
+def _footprint_points(prop):
+    """The prop's footprint edge as points: a circle for a column (r 0.25) or a plant (r 0.35), the
+    face of a flat (its width along its yaw, 6 cm deep)."""
+    c = np.array(prop["xy"], float)
+    if prop["kind"] == "flat":
+        yaw = math.radians(prop["yaw_deg"])
+        u, v = np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
+        w = prop["size"][0]
+        return np.array([c + u * s + v * t for s in np.linspace(-w / 2, w / 2, 41) for t in (-0.03, 0.03)])
+    r = {"column": 0.25, "plant": 0.35}[prop["kind"]]
+    a = np.linspace(0, 2 * math.pi, 64, endpoint=False)
+    return c + r * np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+@pytest.mark.parametrize("kind", ["mixed", "occlusion"])
+def test_nobody_walks_through_a_prop(kind):
+    """Every prop stands ≥ 0.45 m (half her shoulders and arms, and a margin) from every path that
+    she or a distractor walks, and the props are still drawn (a clear place is found)."""
+    props = 0
+    for seed in list(range(0, 40)) + list(range(100000, 100040)):
+        d = G.generate(seed, kind)
+        people = [_floor_points(d["presenter"]["start"], d["presenter"]["script"])]
+        people += [_floor_points(o["start"], o["script"]) for o in d["distractors"]]
+        for prop in d["props"]:
+            edge = _footprint_points(prop)
+            for path in people:
+                gap = np.min(np.linalg.norm(path[:, None, :] - edge[None, :, :], axis=2))
+                assert gap >= 0.45 - 0.02, (seed, prop, gap)  # the path is sampled every 2 cm
+            props += 1
+    assert props >= (40 if kind == "mixed" else 120)  # mixed draws 0–2 props, occlusion 1–3
+
+
 def test_the_written_file_loads_as_a_scenario(tmp_path):
     path = G.write(100002, "mixed", tmp_path / "gen.yaml")
     text = path.read_text()
