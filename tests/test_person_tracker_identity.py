@@ -3,7 +3,7 @@ hair is on one side, and the look-alike's — the same face mirrored, as in dist
 import numpy as np
 import pytest
 
-from services.person_tracker.identity import HeadIdentity, IdentityParams
+from services.person_tracker.identity import HeadIdentity, IdentityParams, LookalikeWindow
 from services.person_tracker.tracker import PersonTracker
 from tests.test_person_tracker_ccd import SIZE, synthetic_frame
 
@@ -120,6 +120,61 @@ def test_the_tracker_reports_a_swap_lost_and_keeps_the_identity_through_an_init(
     trk.init(POSE, later)
     est = trk.step(face_frame(mirrored=1.0, seed=44), later)
     assert est.status == "tracking" and est.identity is None
+
+
+def test_with_nobody_like_her_near_a_sudden_fall_is_her_own_change():
+    """The same sudden change, with nobody who looks like her near her: learnt, not a swap; with
+    someone near, a swap (the previous test's rule)."""
+    for possible in (False, True):
+        ident = HeadIdentity()
+        _feed(ident, [face_frame(seed=k) for k in range(10)])
+        sc = ident.update(face_frame(mirrored=1.0, seed=20), POSE, 0.0, 0.5, swap_possible=possible)
+        assert sc < ident.params.min_score
+        assert ident.swapped is possible and ident.waived == (0 if possible else 1)
+        # without a swap the new look was learnt: it matches on the next frame
+        nxt = ident.update(face_frame(mirrored=1.0, seed=21), POSE, 0.0, 0.54, swap_possible=possible)
+        assert (nxt > 0.9) is (not possible)
+
+
+def test_a_declared_swap_stands_when_the_look_alike_is_no_longer_seen_near():
+    ident = HeadIdentity()
+    _feed(ident, [face_frame(seed=k) for k in range(10)])
+    ident.update(face_frame(mirrored=1.0, seed=20), POSE, 0.0, 0.5, swap_possible=True)
+    assert ident.swapped
+    assert ident.update(face_frame(mirrored=1.0, seed=21), POSE, 0.0, 0.54, swap_possible=False) < 0.5
+    assert ident.swapped  # what stands there is still not her
+    assert ident.update(face_frame(seed=22), POSE, 0.0, 0.58, swap_possible=False) > 0.9 and not ident.swapped
+
+
+def test_the_tracker_follows_her_through_a_head_change_while_nobody_like_her_is_near():
+    trk = PersonTracker()
+    trk.init(POSE, 0.0)
+    for k in range(12):
+        trk.step(face_frame(seed=k), k / 25.0)
+    trk.lookalike_near = False
+    est = trk.step(face_frame(mirrored=1.0, seed=40), 0.5)
+    assert est.status == "tracking" and est.identity < 0.5 and est.accepted
+    trk.lookalike_near = True  # from here the changed look is her template: it matches
+    assert trk.step(face_frame(mirrored=1.0, seed=41), 0.54).identity > 0.9
+
+
+def test_the_lookalike_window_reads_the_overhead_people():
+    w = LookalikeWindow(radius_m=2.0, memory_s=2.0)
+    assert w.near(0.0)  # nothing known yet: someone may be near
+    for k in range(25):
+        w.observe(k / 25.0, "tracking", 0.0, 0.0, [[3.0, 0.0]])  # a look-alike 3 m away
+    assert not w.near(0.96)
+    w.observe(1.0, "tracking", 0.0, 0.0, [[1.5, 0.5]])  # … now 1.6 m from her
+    assert w.near(1.0) and w.near(2.9)  # and for memory_s after
+    for k in range(26, 100):
+        w.observe(k / 25.0, "tracking", 0.0, 0.0, [])
+    assert not w.near(3.96)
+    w.observe(4.0, "ambiguous", 0.0, 0.0, [])
+    assert w.near(4.0)
+    w.observe(7.0, "lost", 0.0, 0.0, [])  # a lost overhead knows nothing of who is near
+    assert w.near(7.0) and w.near(12.0)
+    with pytest.raises(ValueError):
+        LookalikeWindow(0.0, 1.0)
 
 
 def test_without_the_identity_test_the_tracker_follows_the_look_alike():

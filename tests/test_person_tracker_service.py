@@ -351,3 +351,27 @@ def test_the_disparity_cue_reads_the_overhead_estimate_through_the_robots_camera
     app.tracker.step = lambda image, t, view=None, context=None: (seen.append(context), step(image, t, view, context))[1]
     app.process(frame)
     assert seen and seen[0]["overhead"].position == (0.3, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("gate", [True, False])
+def test_a_head_change_with_nobody_like_her_near_is_not_a_swap(tracker_app, gate):
+    """The overhead says nobody in her colours is near her: her head's sudden change (a look the
+    template has not seen) keeps her tracked with the gate, and is a swap (lost) without it."""
+    from middleware.schemas import Track3D
+    from tests.test_person_tracker_identity import POSE, face_frame
+
+    _, app = tracker_app(lockstep=False, init_pose=[float(v) for v in POSE], lookalike_gate=gate)
+    assert app.lookalike_gate is gate
+    statuses = []
+    for k in range(14):
+        t = k / 25.0
+        app._on_track3d(Track3D(frame_seq=k, sim_time=t - 0.02, wall_time=0.0, x=0.0, y=0.5, z=0.0,
+                                spread=[0.03, 0.03, 0.0], likelihood=0.9, status="tracking",
+                                others=[[3.5, 0.5]]), "")  # someone like her, but 3.5 m away
+        img = face_frame(seed=k) if k < 12 else face_frame(mirrored=1.0, seed=k)
+        frame = Frame(camera="cam1", seq=k, sim_time=t, wall_time=0.0, width=640, height=480, pixel_format="rgb8",
+                      fx=700.0, fy=700.0, cx=320.0, cy=240.0, renderer="test", pixels=img.tobytes())
+        statuses.append(app.process(frame).status)
+    assert statuses[:12] == ["tracking"] * 12
+    assert statuses[12:] == (["tracking"] * 2 if gate else ["lost"] * 2)
+    assert (app.svc.gauges["identity_falls_waived"] >= 1) is gate

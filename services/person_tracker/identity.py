@@ -34,6 +34,17 @@ turns (down to 0.09, leave_and_return cam1), where a plain threshold of 0.5 fell
 and the sudden-fall rule on none. The bench then: distractor_crossing cam2's loss declared
 2 frames after the visible fraction fell below 0.3 (5 without), 0 false losses in every row.
 
+Only someone who looks like her can take her place unseen by the likelihood: a person in other
+clothes lowers the interior colour match and is refused by the occlusion test. So where the
+studio knows who else is on the floor, a swap needs someone in her colours near her: ``update``
+takes ``swap_possible`` (the person-tracker service sets it from the overhead tracker's list of
+people who look like her, service.py ``lookalike_gate``), and with nobody such near a sudden fall
+is her own appearance changing — the template is learnt again, as after a slow fall. Measured on
+the closed-loop bench's generated scenarios of the tuning set (gen_mixed_1, 60 s): 11 of the 19
+losses declared while she was ≥ 0.8 visible were head-identity swaps on a fit on her (centre
+error ≤ 0.03·h, h within 5 %), each with nobody in her colours within 2 m in the overhead's
+estimates of the 2 s before.
+
 Limits: this is a template of her head, not a re-identification model. A look-alike with her face
 seen at her turn passes it; her head snapped aside within three frames while her shoulders stay
 (a quick glance: the fitted turn follows the shoulders) looks like a swap — the camera then holds
@@ -43,6 +54,8 @@ Pure: images in, scores out.
 """
 from __future__ import annotations
 
+import math
+import threading
 from collections import deque
 from dataclasses import dataclass
 
@@ -50,7 +63,7 @@ import numpy as np
 
 from .ccd import bilinear
 
-__all__ = ["IdentityParams", "HeadIdentity"]
+__all__ = ["IdentityParams", "HeadIdentity", "LookalikeWindow"]
 
 
 @dataclass(frozen=True)
@@ -104,6 +117,7 @@ class HeadIdentity:
         self.last_match = -np.inf    # frame time the template last matched (or was learnt)
         self.matched = 0             # frames the template has matched since it was learnt
         self.swapped = False
+        self.waived = 0              # sudden falls not taken for a swap: nobody like her was near
         self._recent: deque[float] = deque(maxlen=p.abrupt_frames)
 
     def sample(self, image: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
@@ -129,11 +143,14 @@ class HeadIdentity:
         self.matched, self.swapped = 0, False
         self._recent.clear()
 
-    def update(self, image: np.ndarray, pose: np.ndarray, turn: float, t: float) -> float | None:
+    def update(self, image: np.ndarray, pose: np.ndarray, turn: float, t: float,
+               swap_possible: bool = True) -> float | None:
         """Score the head at ``pose`` (fitted turn ``turn``, frame time ``t``) against the template,
         adapt or re-learn it and update :attr:`swapped`. None when not compared: no template
         remembered or the presenter turned (the template is learnt from this frame, unless a
-        swap is pending), or the head partly outside the image."""
+        swap is pending), or the head partly outside the image. ``swap_possible`` False (nobody
+        who looks like her is near her): a sudden fall is not a swap; a swap already declared
+        stands until her head matches again."""
         p = self.params
         patch = self.sample(image, pose)
         if patch is None:
@@ -151,9 +168,41 @@ class HeadIdentity:
             self.last_match, self.swapped = float(t), False
             self.matched += 1
         elif not self.swapped:
-            if self.matched >= p.mature_frames and self._recent and max(self._recent) >= p.stable_score:
+            sudden = self.matched >= p.mature_frames and self._recent and max(self._recent) >= p.stable_score
+            if sudden and swap_possible:
                 self.swapped = True
             else:
+                self.waived += int(bool(sudden))
                 self._learn(patch, turn, t)
         self._recent.append(sc)
         return sc
+
+
+class LookalikeWindow:
+    """Whether someone who looks like her may be near her, from the overhead tracker's estimates
+    (its ``others``: the people in her colours, overhead_tracker/people.py): one was within
+    ``radius_m`` of her, or the overhead was ``ambiguous``, in the ``memory_s`` before. An estimate
+    that knows is one with status tracking or ambiguous; with none in that time nothing is known
+    and someone may be near. :meth:`observe` and :meth:`near` may be called from different threads."""
+
+    def __init__(self, radius_m: float, memory_s: float) -> None:
+        if not radius_m > 0 or not memory_s > 0:
+            raise ValueError(f"radius_m and memory_s must be > 0, got {radius_m!r}, {memory_s!r}")
+        self.radius_m, self.memory_s = float(radius_m), float(memory_s)
+        self._seen: deque[tuple[float, bool]] = deque(maxlen=1024)
+        self._lock = threading.Lock()
+
+    def observe(self, t: float, status: str, x: float, y: float, others) -> None:
+        if status not in ("tracking", "ambiguous"):
+            return
+        near = status == "ambiguous" or any(len(o) >= 2 and math.hypot(o[0] - x, o[1] - y) <= self.radius_m
+                                            for o in others)
+        with self._lock:
+            self._seen.append((float(t), bool(near)))
+
+    def near(self, t: float) -> bool:
+        lo = t - self.memory_s
+        with self._lock:
+            window = [near for ts, near in self._seen if lo <= ts <= t + 1e-6]
+        return not window or any(window)
+

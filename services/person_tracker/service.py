@@ -17,6 +17,12 @@ Wraps the pure :class:`~services.person_tracker.tracker.PersonTracker` with Zeno
   nearest the frame's sim_time within ``state_max_age_s``) go into the tracker's prediction
   (kalman.camera_homography), so a fast pan or zoom does not throw the contour off the presenter.
   Without a fresh state for a frame the camera's rotation is taken as unchanged until one comes.
+* the head-identity gate (``lookalike_gate``): a head that suddenly stops matching hers is a swap
+  (status lost, identity.py) only while someone who looks like her may be near her — the overhead
+  tracker's ``Track3D`` (``keys.TRACK3D``) listed one of its ``others`` within ``lookalike_radius_m``
+  of her, or was ``ambiguous``, in the ``lookalike_memory_s`` before the frame. With no overhead
+  estimate that knows (tracking or ambiguous) in that time a swap stays possible, as without the gate.
+  The gauge ``identity_falls_waived`` counts the sudden falls not taken for a swap.
 * the disparity cue (a ``method`` other than ``ccd`` whose ``cues.use`` has ``disparity``): the
   overhead tracker's newest ``Track3D`` (``keys.TRACK3D``) from before the frame's sim_time, seen
   with this robot's reported camera pose (the state nearest the frame, as above) and the frame's
@@ -49,7 +55,7 @@ from middleware.service import Service, ServiceConfig, run_main
 
 from .ccd import ccd_fit, ccd_likelihood
 from .detect import PersonDetector
-from .identity import IdentityParams
+from .identity import IdentityParams, LookalikeWindow
 from .kalman import CameraView, PoseFilterSettings, quat_matrix
 from .omega import OmegaProportions
 from .sources import FrameSource, make_source
@@ -98,6 +104,9 @@ class Params(BaseModel):
     use_intrinsics: bool = True                          # the frames' fx, fy, cx, cy: a zoom is a known input
     ego_motion: bool = False                             # the robot's reported camera rotation, too (opt-in)
     identity: bool = True                                # the head-identity test (identity.py): lost on a swap
+    lookalike_gate: bool = True                          # … a swap only while the overhead sees someone in her colours near her
+    lookalike_radius_m: float = Field(2.0, gt=0.0)       # … within this of her overhead estimate
+    lookalike_memory_s: float = Field(2.0, gt=0.0)       # … in the overhead estimates of this long before the frame
     robot: str | None = None                             # whose RobotState; default: the robot carrying the camera
     state_max_age_s: float = Field(0.01, gt=0.0)         # a state this far from the frame's sim_time is not used
 
@@ -131,6 +140,9 @@ class TrackerApp:
         self._states: deque[tuple[float, list[float]]] = deque(maxlen=256)  # (sim_time, camera_pose)
         self._states_lock = threading.Lock()
         self._track3d: deque[Track3D] = deque(maxlen=16)  # the overhead's newest estimates (disparity)
+        # the head-identity gate: is someone who looks like her near her (the overhead's people)
+        self.lookalike_gate = params.identity and params.lookalike_gate
+        self.lookalikes = LookalikeWindow(params.lookalike_radius_m, params.lookalike_memory_s)
         self.lockstep = studio.sim.lockstep if params.lockstep is None else params.lockstep
         self.consumer = params.consumer or svc.name
         cv2.setNumThreads(params.threads)
@@ -216,7 +228,7 @@ class TrackerApp:
         self.svc.subscribe(keys.tracker_command(self.camera), TrackerCommand, self._on_command)
         if (self.p.ego_motion or self.uses_overhead) and self.robot is not None:
             self.svc.subscribe(keys.robot_state(self.robot), RobotState, self._on_state)
-        if self.uses_overhead:
+        if self.uses_overhead or self.lookalike_gate:
             self.svc.subscribe(keys.TRACK3D, Track3D, self._on_track3d)
         self._worker = threading.Thread(target=self._work, name=f"tracker-{self.camera}", daemon=True)
         self._worker.start()
@@ -257,6 +269,7 @@ class TrackerApp:
             return
         with self._states_lock:
             self._track3d.append(tr)
+        self.lookalikes.observe(tr.sim_time, tr.status, tr.x, tr.y, tr.others)
 
     def _pose_near(self, sim_time: float) -> list[float] | None:
         """The camera pose (x, y, z, qx, qy, qz, qw) of the state nearest ``sim_time`` (None: none fresh)."""
@@ -443,6 +456,8 @@ class TrackerApp:
                 self.svc.event("redetect_failed", f"no frontal face in {self.p.redetect_frames} frames",
                                camera=self.camera)
         context = self.overhead_context(frame) if self.uses_overhead else None
+        if self.lookalike_gate:
+            self.supervisor.tracker.lookalike_near = self.lookalikes.near(t)
         # the supervisor re-detects by itself while initializing or lost (auto_redetect)
         if self.supervisor.tracker is self.tracker:
             out = self.supervisor.step(image, t, view, context)
@@ -465,6 +480,8 @@ class TrackerApp:
         self.svc.counters["tracks"] += 1
         self._proc_ms.append((time.perf_counter() - t0) * 1e3)
         self.svc.gauges["likelihood"] = float(est.likelihood)
+        if self.supervisor.tracker.identity is not None:
+            self.svc.gauges["identity_falls_waived"] = self.supervisor.tracker.identity.waived
         self.svc.gauges["process_ms_median"] = float(np.median(self._proc_ms))
         return track
 

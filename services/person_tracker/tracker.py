@@ -57,6 +57,8 @@ is compared with the template of the presenter's head at the same turn; a sudden
 template that had matched is another person where she was (a look-alike walking through her mark:
 the likelihood does not see it) — status ``lost`` until her head matches again. The identity
 outlives a re-initialization (``identity.memory_s``), so an init onto the look-alike is refused.
+A swap is only declared while :attr:`PersonTracker.lookalike_near` (set per frame by the caller
+from the overhead tracker's people; True where nothing is known).
 
 Pure: images and times in, :class:`TrackEstimate` out; no clock, no I/O. Face re-detection
 (Sec. III-B) enters as a list of candidate poses from :mod:`face`.
@@ -189,6 +191,10 @@ class PersonTracker:
         self.transfer_failures = 0                # camera motions that could not be applied
         # who the tracker follows; outlives a re-initialization (identity.memory_s)
         self.identity = HeadIdentity(st.identity) if st.identity is not None else None
+        # whether someone who looks like her may be near her (identity.py: only then is a sudden
+        # head mismatch a swap); the caller sets it per frame from what the studio knows (the
+        # overhead tracker's people, service.py), True where nothing is known
+        self.lookalike_near = True
 
     # ------------------------------------------------------------------ control
     def start(self) -> None:
@@ -389,7 +395,7 @@ class PersonTracker:
             status = "lost"
         elif accepted or res.valid_fraction >= st.min_valid_fraction:
             if self.identity is not None and accepted and status == "tracking":
-                identity = self.identity.update(image, pose, self.turn, t)
+                identity = self.identity.update(image, pose, self.turn, t, self.lookalike_near)
             # another head where hers was (kept through inits, identity.py): lost, and nothing
             # of what stands there is learnt — after an init the appearance waits for her head
             swapped = self.identity is not None and self.identity.swapped
