@@ -287,9 +287,9 @@ def test_while_the_overhead_is_ambiguous_a_lost_camera_is_held_then_initialized_
     assert inits and inits[0].x == pytest.approx(s.projected((0.3, 0.2)).x, abs=0.5)
 
 
-def _confirmed_then_overhead_jumps(identity, overhead_jump="tracking", **params):
+def _confirmed_then_overhead_jumps(identity, overhead_jump="tracking", others=((0.3, 0.2),), **params):
     """cam1 tracks her (confirmed); then the overhead estimate goes 0.6 m to her side (onto someone
-    else) while cam1's track stays on her."""
+    else in her colours: it lists her, where cam1's track stays, among its ``others``)."""
     s = Script(set_pieces=[], **params)
     her = (0.3, 0.2)
     for _ in range(25):
@@ -298,7 +298,8 @@ def _confirmed_then_overhead_jumps(identity, overhead_jump="tracking", **params)
     p = s.projected(her)
     s.commands.clear()
     for _ in range(25):
-        s.frame((0.9, 0.2), track=(p.x, p.y, p.h), identity=identity, overhead=overhead_jump)
+        s.frame((0.9, 0.2), track=(p.x, p.y, p.h), identity=identity, overhead=overhead_jump,
+                others=[list(o) for o in others])
     return s
 
 
@@ -311,6 +312,16 @@ def test_a_track_with_her_head_identity_is_not_re_anchored_towards_the_overhead(
     ev = refused[0]["data"]
     assert ev["identity"] == 0.85 and ev["overhead"] == pytest.approx([0.9, 0.2], abs=1e-3)
     assert ev["track"][0] != ev["projection"][0]
+
+
+def test_with_nobody_like_her_near_the_overhead_overrules_a_matching_head():
+    """The same disagreement with nobody in her colours on the overhead's floor: the track that
+    holds a head steadily is off her (a drift onto the set, a person in other clothes), and the
+    overhead estimate is the better evidence — the track is re-anchored or stopped."""
+    s = _confirmed_then_overhead_jumps(identity=0.85, others=())
+    acts = [m.action for m in s.sent(keys.tracker_command("cam1"))]
+    assert acts and acts[0] in ("init", "stop")
+    assert not [kind for kind, _, _ in s.events if kind == "reanchor_refused"]
 
 
 def test_a_track_with_a_poor_head_identity_still_yields_to_the_overhead():

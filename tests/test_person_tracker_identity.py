@@ -3,7 +3,8 @@ hair is on one side, and the look-alike's — the same face mirrored, as in dist
 import numpy as np
 import pytest
 
-from services.person_tracker.identity import HeadIdentity, IdentityParams, LookalikeWindow
+from services.common.lookalike import LookalikeWindow
+from services.person_tracker.identity import HeadIdentity, IdentityParams
 from services.person_tracker.tracker import PersonTracker
 from tests.test_person_tracker_ccd import SIZE, synthetic_frame
 
@@ -165,14 +166,15 @@ def test_the_lookalike_window_reads_the_overhead_people():
         w.observe(k / 25.0, "tracking", 0.0, 0.0, [[3.0, 0.0]])  # a look-alike 3 m away
     assert not w.near(0.96)
     w.observe(1.0, "tracking", 0.0, 0.0, [[1.5, 0.5]])  # … now 1.6 m from her
-    assert w.near(1.0) and w.near(2.9)  # and for memory_s after
+    assert not w.near(1.0)  # an estimate of the frame's own time is not read (lockstep order)
+    assert w.near(1.04) and w.near(2.9)  # and for memory_s after
     for k in range(26, 100):
         w.observe(k / 25.0, "tracking", 0.0, 0.0, [])
     assert not w.near(3.96)
     w.observe(4.0, "ambiguous", 0.0, 0.0, [])
-    assert w.near(4.0)
+    assert w.near(4.04)
     w.observe(7.0, "lost", 0.0, 0.0, [])  # a lost overhead knows nothing of who is near
-    assert w.near(7.0) and w.near(12.0)
+    assert w.near(7.04) and w.near(12.0)
     with pytest.raises(ValueError):
         LookalikeWindow(0.0, 1.0)
 

@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from middleware import keys, schemas
 from middleware.config import ConfigError, StudioConfig
 
+from services.common.lookalike import LookalikeWindow
 from services.common.loss import LossParams, LossTest, MonitorDecision, MonitorParams, TrackMonitor
 from .occlusion import LineOfSight, SetPiece, line_of_sight
 from .projection import NECK_FRACTION, OmegaPose, pixel_ray, project_presenter, rays_meet
@@ -76,9 +77,16 @@ class HandoverParams(BaseModel):
     # re-detection from the overhead; a lost camera stays stopped (its robot holds the framing).
     # After that, a re-anchor of a confirmed track off the overhead estimate is refused while the
     # track's head identity is at least keep_identity_min, or while a second camera agrees with it
-    # (Event reanchor_refused, with the evidence) and the track's distance test pauses instead
+    # (Event reanchor_refused, with the evidence) and the track's distance test pauses instead.
+    # The head identity only overrules the overhead while someone in her colours may be near her
+    # (keep_identity_needs_lookalike; services/common/lookalike.py): the overhead listed one within
+    # lookalike_radius_m of her, or was ambiguous, in the lookalike_memory_s before. With nobody
+    # like her near, a head that matches says only that the track holds *a* head steadily.
     ambiguous_hold_s: float = Field(1.0, ge=0, le=30)
     keep_identity_min: float | None = Field(0.6, ge=0, le=1)
+    keep_identity_needs_lookalike: bool = True
+    lookalike_radius_m: float = Field(2.0, gt=0)
+    lookalike_memory_s: float = Field(2.0, gt=0)
     # lockstep consumer (opt-in; bench/handover.py): acknowledge frame k once every camera's
     # Track2D of k is decided, so the sim's clock waits for the handover's commands, and decide on
     # overhead estimates of earlier frames only (not on whether this frame's arrived first), so a
@@ -171,6 +179,7 @@ class HandoverLogic:
         self.overhead: deque[tuple[float, tuple[schemas.Track3D, bool]]] = deque(maxlen=64)
         self.ambiguous_until = -np.inf  # frame time: the overhead's identity is in doubt until then
         self._ambiguous = False
+        self.lookalikes = LookalikeWindow(params.lookalike_radius_m, params.lookalike_memory_s)
         self.robot_states: dict[str, deque[tuple[float, schemas.RobotState]]] = {}
         self.now = 0.0  # newest frame time seen
 
@@ -192,6 +201,7 @@ class HandoverLogic:
         d = self.overhead_loss.update(t.likelihood) if t.status == "tracking" else None
         lost = t.status != "tracking" or (d is not None and d.lost)
         self.overhead.append((t.sim_time, (t, lost)))
+        self.lookalikes.observe(t.sim_time, t.status, t.x, t.y, t.others)
         self.now = max(self.now, t.sim_time)
         amb = t.status == "ambiguous"
         if amb:
@@ -372,7 +382,8 @@ class HandoverLogic:
     def _keeps_identity(self, cam: CameraHandover, t: schemas.Track2D, projected: OmegaPose, now: float) -> bool:
         """Whether a confirmed track that is off the overhead's projection keeps her anyway: the
         overhead's identity was in doubt moments ago (``held_ambiguous``), or the track's head
-        identity is at least ``keep_identity_min``. Then the re-anchor is refused (Event
+        identity is at least ``keep_identity_min`` while someone like her may be near her
+        (``keep_identity_needs_lookalike``). Then the re-anchor is refused (Event
         ``reanchor_refused`` with the evidence, once per disagreement)."""
         p = cam.monitor.params
         if projected.h <= 0 or (abs(t.h / projected.h - 1.0) < p.off_scale - 1.0
@@ -380,7 +391,9 @@ class HandoverLogic:
             cam.refusing = False
             return False  # near the projection: nothing to weigh
         doubt = self.held_ambiguous(now)
-        ident = t.identity is not None and self.p.keep_identity_min is not None and t.identity >= self.p.keep_identity_min
+        ident = (t.identity is not None and self.p.keep_identity_min is not None
+                 and t.identity >= self.p.keep_identity_min
+                 and (not self.p.keep_identity_needs_lookalike or self.lookalikes.near(now)))
         if not (doubt or ident):
             cam.refusing = False
             return False

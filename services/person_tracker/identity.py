@@ -38,7 +38,7 @@ Only someone who looks like her can take her place unseen by the likelihood: a p
 clothes lowers the interior colour match and is refused by the occlusion test. So where the
 studio knows who else is on the floor, a swap needs someone in her colours near her: ``update``
 takes ``swap_possible`` (the person-tracker service sets it from the overhead tracker's list of
-people who look like her, service.py ``lookalike_gate``), and with nobody such near a sudden fall
+people who look like her, service.py ``lookalike_gate``, services/common/lookalike.py), and with nobody such near a sudden fall
 is her own appearance changing — the template is learnt again, as after a slow fall. Measured on
 the closed-loop bench's generated scenarios of the tuning set (gen_mixed_1, 60 s): 11 of the 19
 losses declared while she was ≥ 0.8 visible were head-identity swaps on a fit on her (centre
@@ -54,8 +54,6 @@ Pure: images in, scores out.
 """
 from __future__ import annotations
 
-import math
-import threading
 from collections import deque
 from dataclasses import dataclass
 
@@ -63,7 +61,7 @@ import numpy as np
 
 from .ccd import bilinear
 
-__all__ = ["IdentityParams", "HeadIdentity", "LookalikeWindow"]
+__all__ = ["IdentityParams", "HeadIdentity"]
 
 
 @dataclass(frozen=True)
@@ -176,33 +174,4 @@ class HeadIdentity:
                 self._learn(patch, turn, t)
         self._recent.append(sc)
         return sc
-
-
-class LookalikeWindow:
-    """Whether someone who looks like her may be near her, from the overhead tracker's estimates
-    (its ``others``: the people in her colours, overhead_tracker/people.py): one was within
-    ``radius_m`` of her, or the overhead was ``ambiguous``, in the ``memory_s`` before. An estimate
-    that knows is one with status tracking or ambiguous; with none in that time nothing is known
-    and someone may be near. :meth:`observe` and :meth:`near` may be called from different threads."""
-
-    def __init__(self, radius_m: float, memory_s: float) -> None:
-        if not radius_m > 0 or not memory_s > 0:
-            raise ValueError(f"radius_m and memory_s must be > 0, got {radius_m!r}, {memory_s!r}")
-        self.radius_m, self.memory_s = float(radius_m), float(memory_s)
-        self._seen: deque[tuple[float, bool]] = deque(maxlen=1024)
-        self._lock = threading.Lock()
-
-    def observe(self, t: float, status: str, x: float, y: float, others) -> None:
-        if status not in ("tracking", "ambiguous"):
-            return
-        near = status == "ambiguous" or any(len(o) >= 2 and math.hypot(o[0] - x, o[1] - y) <= self.radius_m
-                                            for o in others)
-        with self._lock:
-            self._seen.append((float(t), bool(near)))
-
-    def near(self, t: float) -> bool:
-        lo = t - self.memory_s
-        with self._lock:
-            window = [near for ts, near in self._seen if lo <= ts <= t + 1e-6]
-        return not window or any(window)
 

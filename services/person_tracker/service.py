@@ -52,10 +52,11 @@ from middleware import keys
 from middleware.config import ConfigError, validate
 from middleware.schemas import Frame, LockstepAck, RobotState, Track2D, Track3D, TrackerCommand
 from middleware.service import Service, ServiceConfig, run_main
+from services.common.lookalike import LookalikeWindow
 
 from .ccd import ccd_fit, ccd_likelihood
 from .detect import PersonDetector
-from .identity import IdentityParams, LookalikeWindow
+from .identity import IdentityParams
 from .kalman import CameraView, PoseFilterSettings, quat_matrix
 from .omega import OmegaProportions
 from .sources import FrameSource, make_source
