@@ -34,16 +34,22 @@ turns (down to 0.09, leave_and_return cam1), where a plain threshold of 0.5 fell
 and the sudden-fall rule on none. The bench then: distractor_crossing cam2's loss declared
 2 frames after the visible fraction fell below 0.3 (5 without), 0 false losses in every row.
 
-Only someone who looks like her can take her place unseen by the likelihood: a person in other
-clothes lowers the interior colour match and is refused by the occlusion test. So where the
-studio knows who else is on the floor, a swap needs someone in her colours near her: ``update``
-takes ``swap_possible`` (the person-tracker service sets it from the overhead tracker's list of
-people who look like her, service.py ``lookalike_gate``, services/common/lookalike.py), and with nobody such near a sudden fall
-is her own appearance changing — the template is learnt again, as after a slow fall. Measured on
-the closed-loop bench's generated scenarios of the tuning set (gen_mixed_1, 60 s): 11 of the 19
-losses declared while she was ≥ 0.8 visible were head-identity swaps on a fit on her (centre
-error ≤ 0.03·h, h within 5 %), each with nobody in her colours within 2 m in the overhead's
-estimates of the 2 s before.
+Someone who looks like her is what the swap rule is for: a person in other clothes lowers the
+interior colour match and is refused by the occlusion test. So where the studio knows who else is
+on the floor, a swap needs someone in her colours near her: ``update`` takes ``swap_possible``
+(the person-tracker service sets it from the overhead tracker's list of people who look like her,
+service.py ``lookalike_gate``, services/common/lookalike.py), and with nobody such near a sudden
+fall is her own appearance changing — the template is learnt again, as after a slow fall.
+Measured on the closed-loop bench's generated scenarios of the tuning set (gen_mixed_1, 60 s):
+11 of the 19 losses declared while she was ≥ 0.8 visible were head-identity swaps on a fit on her
+(centre error ≤ 0.03·h, h within 5 %), each with nobody in her colours within 2 m in the
+overhead's estimates of the 2 s before; with the gate and the handover's rule below, rx90's ROI
+hold there went from 93.0 % to 94.3 % and rx160l's from 91.3 % to 95.0 %. The cost, measured on bench/handover.py
+distractor_crossing: the overhead judges her colours over the whole body, so a man in her shirt
+but other trousers is not on its list; as he passes in front of her, cam2's loss is declared
+5 frames late (2 before) and 2 of its 3 loss episodes go undeclared — the fit stays where she
+stands (no wrong-target lock), and the handover re-anchors a track that leaves the overhead
+estimate, since a matching head no longer overrules the overhead while nobody like her is near.
 
 Limits: this is a template of her head, not a re-identification model. A look-alike with her face
 seen at her turn passes it; her head snapped aside within three frames while her shoulders stay
