@@ -180,4 +180,3 @@ class HeadIdentity:
                 self._learn(patch, turn, t)
         self._recent.append(sc)
         return sc
-
