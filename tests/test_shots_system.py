@@ -160,7 +160,15 @@ def test_2_displaced_robot_recalls_the_shot(studio, api, taught):
     q_ref, T_ref = taught
     assert api.put("/robots/rx160l/mode", params={"wait": 10}, json={"mode": "manual"}).status_code == 200
     t0 = studio.sim_time
-    while studio.sim_time < t0 + 1.0:    # the operator jogs away for a second of sim time
+
+    def zoomed_away():
+        rows = studio.robot_state.get("rx160l", [])
+        return bool(rows) and abs(rows[-1].msg.zoom_hfov_deg - 40.0) > 3.0
+
+    # the operator jogs away for a second of sim time, and on until the lens is well off the shot's
+    # zoom: each jog lasts jog_timeout_s, and on a loaded box the next one may come later than that
+    deadline = time.monotonic() + 60.0
+    while (studio.sim_time < t0 + 1.0 or not zoomed_away()) and time.monotonic() < deadline:
         r = api.post("/robots/rx160l/jog", json={"x": 0.4, "pan": 0.5, "tilt": -0.3, "zoom": 0.6})
         assert r.status_code in (200, 202), r.text
         time.sleep(0.05)
