@@ -67,7 +67,7 @@ COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml --sc
             "closed_loop_hold_angle": "closed-loop --scenarios approach_straight --hold-angle --frames 350 --realtime-s 0",
             "shot_recall": "shot_recall",
             "handover_parked": "handover --scenarios startup_parked --seeds 100000-100019",
-            "handover_lookalike": "handover --scenarios lookalike --seeds 100007-100013 --latency 0.06",
+            "handover_lookalike": "handover --scenarios lookalike --seeds 100007-100013",
             "handover": "handover --latency 0.06",
             "closed_loop_long": ("closed-loop --scenarios data/scenarios/gen_mixed_100110.yaml … gen_mixed_100119.yaml "
                                  "--frames 1500 --realtime-s 0 --name closed_loop_long"),
