@@ -172,11 +172,11 @@ class HeadIdentity:
             self.last_match, self.swapped = float(t), False
             self.matched += 1
         elif not self.swapped:
-            sudden = self.matched >= p.mature_frames and self._recent and max(self._recent) >= p.stable_score
+            sudden = self.matched >= p.mature_frames and bool(self._recent) and max(self._recent) >= p.stable_score
             if sudden and swap_possible:
                 self.swapped = True
             else:
-                self.waived += int(bool(sudden))
+                self.waived += sudden
                 self._learn(patch, turn, t)
         self._recent.append(sc)
         return sc
