@@ -100,19 +100,33 @@ def main(argv: list[str] | None = None) -> int:
                     key=lambda r: r.wall):
         k = next((r.msg.frame_seq for r in recs if r.wall >= e.wall), None)
         near = [c for c in cmds if abs(c.wall - e.wall) < 1.0]
-        theta = min(near, key=lambda c: abs(c.wall - e.wall)).msg.theta if near else None
+        cmd = min(near, key=lambda c: abs(c.wall - e.wall)).msg if near else None
+        theta = cmd.theta if cmd is not None else None
         if k is not None and "x" in e.msg.data:
-            # the handover's init is a projection from the overhead: the first fit searches (service.py)
+            # the handover's init is a projection from the overhead: the first fit searches (service.py),
+            # carried from the camera of its projection time (cmd.sim_time) when the run recorded one
             inits[k] = (np.array([e.msg.data["x"], e.msg.data["y"], e.msg.data["h"], theta or 0.0]),
-                        "handover" in e.msg.reason)
+                        "handover" in e.msg.reason, getattr(cmd, "sim_time", None))
     robot = studio.robot_for_camera(cam).id
-    states = sorted((r.msg.sim_time, r.msg.camera_pose) for r in d["robot_state"].get(robot, []))
+    states = sorted((r.msg.sim_time, r.msg.camera_pose, r.msg.zoom_hfov_deg) for r in d["robot_state"].get(robot, []))
 
-    def rotation(t: float):
+    def state(t: float):
         if not a.ego_motion or not states:
             return None
-        ts, pose = min(states, key=lambda s: abs(s[0] - t))
-        return quat_matrix(pose[3:]) if abs(ts - t) <= 0.01 else None
+        near = min(states, key=lambda s: abs(s[0] - t))
+        return near if abs(near[0] - t) <= 0.01 else None
+
+    def rotation(t: float):
+        near = state(t)
+        return None if near is None else quat_matrix(near[1][3:])
+
+    def view_then(view: CameraView, then: float | None, now: float) -> CameraView:
+        """The camera at an init's projection time (service.py ``view_then``)."""
+        s0, s1 = (None, None) if then is None else (state(then), state(now))
+        if s0 is None:
+            return view
+        scale = 1.0 if s1 is None else math.tan(math.radians(s1[2]) / 2) / math.tan(math.radians(s0[2]) / 2)
+        return CameraView(view.fx * scale, view.fy * scale, view.cx, view.cy, quat_matrix(s0[1][3:]))
 
     differ = 0
     for k in sorted(heads):
@@ -122,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         rec = tracks.get(k)
         free = a.free_from is not None and k >= a.free_from
         if k in inits and not free:
-            trk.init(inits[k][0], t, view=view, search=inits[k][1])
+            trk.init(inits[k][0], t, view=view_then(view, inits[k][2], t), search=inits[k][1])
         if rec is not None and not free:
             if rec.msg.status == "stopped" and trk.running:
                 trk.stop()

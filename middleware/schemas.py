@@ -227,6 +227,9 @@ class TrackerCommand(_Msg, frozen=True):
     h: float | None = None
     theta: float | None = None
     reason: str = ""
+    # init: the sim time of the camera pose x, y, h, θ were projected with (None: the frame the
+    # command is applied to). The tracker carries the pose through the camera's turn and zoom since.
+    sim_time: float | None = None
 
 
 class OverheadCommand(_Msg, frozen=True):

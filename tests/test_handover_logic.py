@@ -64,6 +64,8 @@ def test_a_lost_camera_is_initialized_at_the_overhead_projection_then_confirmed(
     assert len(inits) == 1
     p = s.projected((0.3, 0.2))
     assert (inits[0].x, inits[0].y, inits[0].h) == pytest.approx((p.x, p.y, p.h), abs=0.5)
+    # stamped with the time of the robot state it was projected with (the first frame's)
+    assert inits[0].sim_time == 0.0
     assert s.logic.cams["cam1"].state == "reinitializing"
     for _ in range(20):  # the new lock, on the presenter: confirmed
         s.frame((0.3, 0.2))

@@ -301,6 +301,40 @@ def test_service_follows_a_fast_pan_with_the_robots_camera_pose(tracker_app, cli
         assert err.mean() > 20.0
 
 
+@pytest.mark.parametrize("stamped", [True, False])
+def test_an_init_projected_before_a_pan_is_carried_to_the_frame_it_is_applied_to(tracker_app, stamped):
+    """The handover projects its init with the camera pose of its newest robot state; by the frame
+    the tracker applies it to, a camera turning at 30°/s has moved 0.2 s on (84 px here). Stamped
+    with the projection's time, the init is carried through that turn (the robot's states) and the
+    first fit lands on her; unstamped, it starts a whole h off and does not."""
+    from middleware.schemas import RobotState
+    from tests.test_person_tracker_ccd import synthetic_frame
+    from tests.test_person_tracker_tracker import _panned
+
+    _, app = tracker_app(ego_motion=True, lockstep=False)
+    rate = np.radians(30.0)
+    for k in range(21):  # robot states every 10 ms, the camera panning at `rate`
+        a = rate * 0.01 * k
+        app._on_state(RobotState(robot="rx160l", seq=k, sim_time=0.01 * k, wall_time=0.0, q=[0.0] * 6, qd=[0.0] * 6,
+                                 flange_pose=[0.0] * 6 + [1.0],
+                                 camera_pose=[0.0, 0.0, 0.0, 0.0, np.sin(a / 2), 0.0, np.cos(a / 2)],
+                                 zoom_hfov_deg=43.6, focus_m=3.0), "")
+    _, pose0 = _panned(0.0)  # the projection, at t = 0
+    app._on_command(TrackerCommand(camera="cam1", action="init", x=pose0[0], y=pose0[1], h=pose0[2],
+                                   theta=pose0[3], sim_time=0.0 if stamped else None), "")
+    view, truth = _panned(rate * 0.2)  # the frame it is applied to, 0.2 s on
+    assert np.hypot(*(truth[:2] - pose0[:2])) > 0.8 * truth[2]
+    img = synthetic_frame(truth, clutter=True, seed=1)
+    track = app.process(Frame(camera="cam1", seq=1, sim_time=0.2, wall_time=0.0, width=640, height=480,
+                              pixel_format="rgb8", fx=view.fx, fy=view.fy, cx=view.cx, cy=view.cy,
+                              renderer="test", pixels=img.tobytes()))
+    err = np.hypot(track.x - truth[0], track.y - truth[1])
+    if stamped:
+        assert err < 0.05 * truth[2]
+    else:
+        assert err > 0.3 * truth[2]
+
+
 def test_a_bad_init_turn_names_its_key():
     from middleware.config import validate
     from services.person_tracker.service import Params

@@ -178,6 +178,26 @@ def test_first_fit_starts_from_neck_points_along_the_body_for_a_told_height_that
         TrackerSettings(init_shifts=(2.0,))
 
 
+def test_first_fit_finds_a_seated_presenter_below_an_init_at_her_standing_height():
+    """The overhead's floor box does not tell that she sat down: its init puts her neck where it is
+    when she stands, 1.4·h above her seated neck plus the told height's error. From the standing
+    shifts alone the fit never reaches her; from the seated ones it lands on her."""
+    truth = np.array([330.0, 330.0, 90.0, 0.0])
+    start = np.array([330.0, 330.0 - 1.7 * 90.0, 100.0, 0.0])
+    for seed in (0, 1):
+        img = synthetic_frame(truth, clutter=True, seed=seed)
+        got = {}
+        for name, kw in (("standing", dict(init_shifts=(-0.4, 0.0, 0.4))), ("new", {})):
+            trk = PersonTracker(TrackerSettings(**kw))
+            trk.init(start, 0.0, search=True)
+            est = trk.step(img, 0.04)
+            got[name] = (np.hypot(*(est.pose[:2] - truth[:2])) / truth[2], est.pose[2] / truth[2])
+        assert got["new"][0] < 0.02 and abs(got["new"][1] - 1) < 0.02, got
+        assert got["standing"][0] > 0.5, got
+    with pytest.raises(ValueError, match="init_shifts"):
+        TrackerSettings(init_shifts=(-2.5,))
+
+
 def _grow(rate: float, k: int, fps: float = 25.0) -> np.ndarray:
     """A presenter walking straight at a still camera: h grows by exp(rate / fps) per frame."""
     return np.array([320.0, 200.0, 70.0 * np.exp(rate * k / fps), 0.0])

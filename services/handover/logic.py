@@ -443,9 +443,12 @@ class HandoverLogic:
         pose = self._project(cam, state, ov, self.p.margin_px)
         return pose if pose.in_view and pose.h > MIN_INIT_H_PX else None
 
-    def _send_init(self, cam: CameraHandover, pose: OmegaPose, reason: str) -> None:
+    def _send_init(self, cam: CameraHandover, pose: OmegaPose, state: schemas.RobotState, reason: str) -> None:
+        # stamped with the camera pose's time: a camera still turning has moved on by the frame the
+        # tracker applies it to, and the tracker knows by how much (its ego-motion)
         self._put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
-            camera=cam.camera, action="init", x=pose.x, y=pose.y, h=pose.h, theta=pose.theta, reason=reason))
+            camera=cam.camera, action="init", x=pose.x, y=pose.y, h=pose.h, theta=pose.theta, reason=reason,
+            sim_time=state.sim_time))
 
     def _reanchor(self, cam: CameraHandover, now: float, md: MonitorDecision) -> bool:
         """Re-initialize a track that the monitor gives up (a confirmed one coasting or off the
@@ -464,7 +467,7 @@ class HandoverLogic:
         pose = self._init_pose(cam, state, ov)
         if pose is None:
             return False
-        self._send_init(cam, pose, f"re-anchor on the overhead tracker ({md.cause})")
+        self._send_init(cam, pose, state, f"re-anchor on the overhead tracker ({md.cause})")
         cam.begun, cam.reanchored = False, True  # the monitor confirms the new lock over its first frames
         cam.last_attempt = now
         self.counters["reanchors"] += 1
@@ -535,7 +538,7 @@ class HandoverLogic:
                 return
         cam.last_attempt = now
         if pose is not None:
-            self._send_init(cam, pose, "handover from the overhead tracker")
+            self._send_init(cam, pose, state, "handover from the overhead tracker")
             if cam.held:  # init first, then start: a frame in between still finds it stopped
                 self._put(keys.tracker_command(cam.camera), schemas.TrackerCommand(
                     camera=cam.camera, action="start", reason="handover from the overhead tracker"))

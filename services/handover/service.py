@@ -9,8 +9,9 @@ watchdog (it reads the track status) holds the robot still, and re-initializes i
 
 1. the overhead 3D estimate is fresh and not lost → project it into that camera with the robot's
    current camera pose (forward kinematics, carried in ``RobotState.camera_pose``) and zoom;
-   in view → ``TrackerCommand(init, x, y, h, θ)`` and ``start`` (state ``reinitializing``; the
-   monitor confirms the new lock over its first frames or rejects it, then ``tracking``);
+   in view → ``TrackerCommand(init, x, y, h, θ)``, stamped with that state's ``sim_time``, and
+   ``start`` (state ``reinitializing``; the monitor confirms the new lock over its first frames
+   or rejects it, then ``tracking``);
    out of view → ``ControlCommand(look_at)`` to that robot's controller so it brings the presenter
    into view first (state ``searching``);
 2. the overhead tracker is lost too (for ``redetect_after_s``) → ``TrackerCommand(redetect)``:

@@ -17,6 +17,9 @@ Wraps the pure :class:`~services.person_tracker.tracker.PersonTracker` with Zeno
   nearest the frame's sim_time within ``state_max_age_s``) go into the tracker's prediction
   (kalman.camera_homography), so a fast pan or zoom does not throw the contour off the presenter.
   Without a fresh state for a frame the camera's rotation is taken as unchanged until one comes.
+  An ``init`` stamped with a ``sim_time`` (the handover's: the camera pose it was projected with)
+  is carried through the camera's turn and zoom from then to the frame it is applied to: a camera
+  still turning at 15°/s moves 0.4·h or more in the time the command takes to come.
 * the head-identity gate (``lookalike_gate``): a head that suddenly stops matching hers is a swap
   (status lost, identity.py) only while someone who looks like her may be near her — the overhead
   tracker's ``Track3D`` (``keys.TRACK3D``) listed one of its ``others`` within ``lookalike_radius_m``
@@ -38,6 +41,7 @@ Params (``services[NAME].params``): see :class:`Params`.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -99,7 +103,7 @@ class Params(BaseModel):
     init_turns: list[Annotated[float, Field(ge=0.0, le=1.0)]] = Field([0.0, 0.4, 0.8], min_length=1)  # first fit after an init from each u (tracker.py)
     init_scales: list[Annotated[float, Field(ge=0.2, le=5.0)]] = Field([0.8, 1.0, 1.25], min_length=1)  # … and from each multiple of the init's h
     init_refits: int = Field(2, ge=0)                    # … the best first fit fitted again this often before learning
-    init_shifts: list[Annotated[float, Field(ge=-1.0, le=1.0)]] = Field([-0.4, 0.0, 0.4], min_length=1)  # … and from the neck moved by these ·h along the body
+    init_shifts: list[Annotated[float, Field(ge=-2.0, le=1.0)]] = Field([-1.8, -1.4, -1.0, -0.4, 0.0, 0.4], min_length=1)  # … and from the neck moved by these ·h along the body
     backend: Literal["auto", "numpy", "numba"] = "auto"
     threads: int = Field(1, ge=1)                        # OpenCV threads (face detection)
     use_intrinsics: bool = True                          # the frames' fx, fy, cx, cy: a zoom is a known input
@@ -138,7 +142,8 @@ class TrackerApp:
                 self.robot = studio.robot_for_camera(params.camera).id
             except KeyError:  # a camera on no robot (a file, a fixed camera): no ego-motion input
                 self.robot = None
-        self._states: deque[tuple[float, list[float]]] = deque(maxlen=256)  # (sim_time, camera_pose)
+        # (sim_time, camera_pose, zoom_hfov_deg)
+        self._states: deque[tuple[float, list[float], float]] = deque(maxlen=256)
         self._states_lock = threading.Lock()
         self._track3d: deque[Track3D] = deque(maxlen=16)  # the overhead's newest estimates (disparity)
         # the head-identity gate: is someone who looks like her near her (the overhead's people)
@@ -261,7 +266,7 @@ class TrackerApp:
             self.svc.counters["robot_states_bad"] += 1
             return
         with self._states_lock:
-            self._states.append((float(st.sim_time), list(st.camera_pose)))
+            self._states.append((float(st.sim_time), list(st.camera_pose), float(st.zoom_hfov_deg)))
 
     def _on_track3d(self, tr: Track3D, _key: str) -> None:
         if not (np.all(np.isfinite([tr.x, tr.y, tr.z, tr.sim_time])) and len(tr.spread) >= 2
@@ -272,13 +277,19 @@ class TrackerApp:
             self._track3d.append(tr)
         self.lookalikes.observe(tr.sim_time, tr.status, tr.x, tr.y, tr.others)
 
-    def _pose_near(self, sim_time: float) -> list[float] | None:
-        """The camera pose (x, y, z, qx, qy, qz, qw) of the state nearest ``sim_time`` (None: none fresh)."""
+    def _state_near(self, sim_time: float) -> tuple[list[float], float] | None:
+        """(camera pose (x, y, z, qx, qy, qz, qw), zoom hfov °) of the state nearest ``sim_time``
+        (None: none fresh)."""
         with self._states_lock:
             if not self._states:
                 return None
-            t, pose = min(self._states, key=lambda s: abs(s[0] - sim_time))
-        return pose if abs(t - sim_time) <= self.p.state_max_age_s else None
+            t, pose, hfov = min(self._states, key=lambda s: abs(s[0] - sim_time))
+        return (pose, hfov) if abs(t - sim_time) <= self.p.state_max_age_s else None
+
+    def _pose_near(self, sim_time: float) -> list[float] | None:
+        """The camera pose (x, y, z, qx, qy, qz, qw) of the state nearest ``sim_time`` (None: none fresh)."""
+        near = self._state_near(sim_time)
+        return None if near is None else near[0]
 
     def camera_rotation(self, sim_time: float) -> np.ndarray | None:
         """World-from-camera_optical rotation of the state nearest ``sim_time`` (None: none fresh)."""
@@ -320,6 +331,21 @@ class TrackerApp:
             if rot is None:  # no state near this frame: the rotation counts as unchanged
                 self.svc.counters["robot_states_missing"] += 1
         return CameraView(float(frame.fx), float(frame.fy), float(frame.cx), float(frame.cy), rot)
+
+    def view_then(self, view: CameraView | None, then_time: float, now_time: float) -> CameraView | None:
+        """The camera as it was at ``then_time`` (an init's projection time), for the frame of
+        ``now_time`` seen through ``view``: the reported rotation then, and the intrinsics scaled by
+        the zoom's change since (both from the robot's states; ``view`` itself where not known)."""
+        if view is None or not self.p.ego_motion or not self.robot:
+            return view
+        then = self._state_near(then_time)
+        rot = None if then is None else self.camera_rotation(then_time)
+        if rot is None:
+            return view
+        scale, now = 1.0, self._state_near(now_time)
+        if now is not None and 0.0 < then[1] < 180.0 and 0.0 < now[1] < 180.0:
+            scale = math.tan(math.radians(now[1]) / 2) / math.tan(math.radians(then[1]) / 2)
+        return CameraView(view.fx * scale, view.fy * scale, view.cx, view.cy, rot)
 
     def _on_command(self, cmd: TrackerCommand, _key: str) -> None:
         if cmd.camera != self.camera:
@@ -399,8 +425,10 @@ class TrackerApp:
                     self.svc.event("bad_command", f"init needs x, y and h > 0, got x={cmd.x} y={cmd.y} h={cmd.h}",
                                    camera=self.camera)
                     continue
-                # the handover's init is the overhead estimate projected into this camera
-                self.tracker.init(np.array([cmd.x, cmd.y, cmd.h, cmd.theta or 0.0]), t, view=view, search=True)
+                # the handover's init is the overhead estimate projected into this camera as it was
+                # at cmd.sim_time: the first step carries it through the camera's turn and zoom since
+                seen = view if cmd.sim_time is None else self.view_then(view, float(cmd.sim_time), t)
+                self.tracker.init(np.array([cmd.x, cmd.y, cmd.h, cmd.theta or 0.0]), t, view=seen, search=True)
                 self._redetect_left = 0
                 self.svc.event("reinit", cmd.reason or "init command", camera=self.camera,
                                data={"x": cmd.x, "y": cmd.y, "h": cmd.h})

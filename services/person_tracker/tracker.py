@@ -43,7 +43,10 @@ the init's neck point moved along the body axis by each of ``init_shifts``·h: t
 the neck at the presenter height the studio was told, and a height off by some centimetres puts
 it a good part of h above or below hers, beyond the init's search range (bench.replay on a
 generated approach of the tuning set, whose told height is perturbed: from the shifted starts
-the same inits converged onto her).
+the same inits converged onto her). Three of the shifts start from where her neck is when she sits
+(about 1.4·h lower): the overhead follows a floor box and does not see her sit, and from the
+standing shifts alone every init onto a seated presenter climbed onto the set behind her
+(bench.replay on a generated scenario of the tuning set, where she sits twice).
 
 Known camera motion (an addition): with a :class:`~kalman.CameraView` per frame the state is
 carried through the camera's zoom and turn before the prediction. While the tracker coasts on
@@ -126,8 +129,10 @@ class TrackerSettings:
     init_refits: int = 2
     # … and from the init's neck point moved along the body axis by these fractions of h (> 0:
     # towards the head): an overhead init places the neck at the told presenter height, off by
-    # the error of that height
-    init_shifts: tuple[float, ...] = (-0.4, 0.0, 0.4)
+    # the error of that height (−0.4, 0, 0.4); and she may be seated, her neck about 1.4 h below
+    # where she stands (0.42 m below for a 0.31 m head and neck), which the overhead's floor box
+    # does not tell (−1.8, −1.4, −1.0: seated, with the same height error)
+    init_shifts: tuple[float, ...] = (-1.8, -1.4, -1.0, -0.4, 0.0, 0.4)
     # the head's appearance (identity.py): a tracked head that no longer looks like the one the
     # tracker was following at the same turn is another person — status lost; None: no such test
     identity: IdentityParams | None = field(default_factory=IdentityParams)
@@ -149,8 +154,8 @@ class TrackerSettings:
             raise ValueError(f"init_turns must be one or more turns u = sin²φ in [0, 1], got {self.init_turns!r}")
         if not self.init_scales or not all(0.2 <= k <= 5 for k in self.init_scales):
             raise ValueError(f"init_scales must be one or more factors in [0.2, 5], got {self.init_scales!r}")
-        if not self.init_shifts or not all(-1 <= f <= 1 for f in self.init_shifts):
-            raise ValueError(f"init_shifts must be one or more fractions of h in [-1, 1], got {self.init_shifts!r}")
+        if not self.init_shifts or not all(-2 <= f <= 1 for f in self.init_shifts):
+            raise ValueError(f"init_shifts must be one or more fractions of h in [-2, 1], got {self.init_shifts!r}")
         if self.init_refits < 0:
             raise ValueError(f"init_refits must be ≥ 0, got {self.init_refits!r}")
 
