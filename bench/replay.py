@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     from middleware.config import load_studio
     from services.person_tracker.ccd import ccd_likelihood
-    from services.person_tracker.kalman import CameraView, quat_matrix
+    from services.person_tracker.kalman import CameraView, camera_then, quat_matrix
     from services.person_tracker.omega import OmegaProportions
     from services.person_tracker.tracker import PersonTracker
 
@@ -122,11 +122,11 @@ def main(argv: list[str] | None = None) -> int:
 
     def view_then(view: CameraView, then: float | None, now: float) -> CameraView:
         """The camera at an init's projection time (service.py ``view_then``)."""
-        s0, s1 = (None, None) if then is None else (state(then), state(now))
+        s0 = None if then is None else state(then)
         if s0 is None:
             return view
-        scale = 1.0 if s1 is None else math.tan(math.radians(s1[2]) / 2) / math.tan(math.radians(s0[2]) / 2)
-        return CameraView(view.fx * scale, view.fy * scale, view.cx, view.cy, quat_matrix(s0[1][3:]))
+        s1 = state(now)
+        return camera_then(view, quat_matrix(s0[1][3:]), s0[2], None if s1 is None else s1[2])
 
     differ = 0
     for k in sorted(heads):

@@ -41,8 +41,8 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["MotionModel", "MOTION_MODELS", "PoseFilterSettings", "PoseFilter", "CameraView", "camera_homography",
-           "transfer_pose", "quat_matrix"]
+__all__ = ["MotionModel", "MOTION_MODELS", "PoseFilterSettings", "PoseFilter", "CameraView", "camera_then",
+           "camera_homography", "transfer_pose", "quat_matrix"]
 
 MotionModel = Literal["brownian", "constant_velocity", "scale_rate"]
 MOTION_MODELS = ("brownian", "constant_velocity", "scale_rate")
@@ -117,6 +117,17 @@ class CameraView:
     @property
     def K(self) -> np.ndarray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+def camera_then(view: CameraView, rotation: np.ndarray, hfov_then_deg: float,
+                hfov_now_deg: float | None = None) -> CameraView:
+    """The camera of ``view`` as it was earlier, when it had ``rotation`` and the zoom
+    ``hfov_then_deg`` (° horizontal): the intrinsics scaled by the zoom's change since
+    (``hfov_now_deg``, the zoom of ``view``; None or out of range: unchanged)."""
+    scale = 1.0
+    if hfov_now_deg is not None and 0.0 < hfov_then_deg < 180.0 and 0.0 < hfov_now_deg < 180.0:
+        scale = math.tan(math.radians(hfov_now_deg) / 2) / math.tan(math.radians(hfov_then_deg) / 2)
+    return CameraView(view.fx * scale, view.fy * scale, view.cx, view.cy, rotation)
 
 
 def camera_homography(prev: CameraView, cur: CameraView) -> np.ndarray:

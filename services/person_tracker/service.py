@@ -41,7 +41,6 @@ Params (``services[NAME].params``): see :class:`Params`.
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections import deque
@@ -61,7 +60,7 @@ from services.common.lookalike import LookalikeWindow
 from .ccd import ccd_fit, ccd_likelihood
 from .detect import PersonDetector
 from .identity import IdentityParams
-from .kalman import CameraView, PoseFilterSettings, quat_matrix
+from .kalman import CameraView, PoseFilterSettings, camera_then, quat_matrix
 from .omega import OmegaProportions
 from .sources import FrameSource, make_source
 from .supervisor import Supervisor, SupervisorSettings
@@ -339,13 +338,15 @@ class TrackerApp:
         if view is None or not self.p.ego_motion or not self.robot:
             return view
         then = self._state_near(then_time)
-        rot = None if then is None else self.camera_rotation(then_time)
-        if rot is None:
+        if then is None:
             return view
-        scale, now = 1.0, self._state_near(now_time)
-        if now is not None and 0.0 < then[1] < 180.0 and 0.0 < now[1] < 180.0:
-            scale = math.tan(math.radians(now[1]) / 2) / math.tan(math.radians(then[1]) / 2)
-        return CameraView(view.fx * scale, view.fy * scale, view.cx, view.cy, rot)
+        try:
+            rot = quat_matrix(then[0][3:])
+        except ValueError:
+            self.svc.counters["robot_states_bad"] += 1
+            return view
+        now = self._state_near(now_time)
+        return camera_then(view, rot, then[1], None if now is None else now[1])
 
     def _on_command(self, cmd: TrackerCommand, _key: str) -> None:
         if cmd.camera != self.camera:
