@@ -92,6 +92,14 @@ def routed(test_session, svc: Service, *extra_keys: str, timeout: float = 20.0) 
     assert ok, "the subscriptions did not reach the router"
 
 
+def track_of(inbox: Inbox, seq: int, timeout: float = 5.0) -> Track2D:
+    """The track of frame ``seq``: the ack and the track come on different keys, so the track
+    may arrive after the ack that ``step`` waits for."""
+    assert wait_for(lambda: any(t.frame_seq == seq for t in inbox.tracks), timeout), f"no track for frame {seq}"
+    with inbox.lock:
+        return next(t for t in reversed(inbox.tracks) if t.frame_seq == seq)
+
+
 def step(pub_session, inbox: Inbox, frame: Frame, timeout: float = 10.0) -> None:
     """Publish one frame and wait, as the lockstep clock does, for its acknowledgement."""
     n = len(inbox.acks)
@@ -170,21 +178,21 @@ def test_commands_stop_start_redetect_and_refuse_a_bad_init(tracker_app, client_
         time.sleep(0.2)
 
     step(test, inbox, frame_of(clip, 0))
-    assert inbox.tracks[-1].status == "initializing"
+    assert track_of(inbox, 0).status == "initializing"
     cmd(action="redetect")  # the presenter faces cam1 at the start of greenwall_walk
     step(test, inbox, frame_of(clip, 1))
     assert wait_for(lambda: inbox.events_of("reinit"), 3.0)
     assert "face" in inbox.events_of("reinit")[-1].reason
-    t = inbox.tracks[-1]
+    t = track_of(inbox, 1)
     truth = clip.truth(1)
     assert t.status == "tracking"
     assert np.hypot(t.x - truth[0], t.y - truth[1]) < 0.1 * truth[2] and abs(t.h / truth[2] - 1) < 0.1
     cmd(action="stop")
     step(test, inbox, frame_of(clip, 2))
-    assert inbox.tracks[-1].status == "stopped"
+    assert track_of(inbox, 2).status == "stopped"
     cmd(action="start")
     step(test, inbox, frame_of(clip, 3))
-    assert inbox.tracks[-1].status == "tracking"
+    assert track_of(inbox, 3).status == "tracking"
     cmd(action="init", x=100.0, y=100.0)  # no h
     step(test, inbox, frame_of(clip, 4))
     assert wait_for(lambda: inbox.events_of("bad_command"), 3.0)
@@ -192,7 +200,7 @@ def test_commands_stop_start_redetect_and_refuse_a_bad_init(tracker_app, client_
     test.put(keys.tracker_command("cam1"), encode(TrackerCommand(camera="cam2", action="stop")))
     time.sleep(0.2)
     step(test, inbox, frame_of(clip, 5))
-    assert inbox.tracks[-1].status == "tracking"  # another camera's command is not ours
+    assert track_of(inbox, 5).status == "tracking"  # another camera's command is not ours
     assert svc.counters["commands_wrong_camera"] == 1
 
 
