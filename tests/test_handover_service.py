@@ -302,6 +302,25 @@ def test_no_init_while_a_set_piece_hides_the_presenter_from_the_camera(surveyed)
     assert _inits(got)[0].x == pytest.approx(f.projected(IN_THE_OPEN).x, abs=1e-6)
 
 
+def test_no_init_while_the_presenter_walks_behind_a_set_piece_and_one_once_he_stops(surveyed):
+    """In view now (≥ 0.89 of him past the flat's edge) but walking towards it at 1 m/s, 0.3 s
+    from behind it: the init waits; standing at the same place, he is initialized."""
+    user, got, studio = surveyed
+    f = Feeder(user, studio, _look_at_pose7(*FRONT))
+    for i in range(12):  # tracked walking right, so the overhead history has his velocity
+        f.frame((-0.44 + 0.04 * i, 0.2))
+    for i in range(3):
+        f.frame((0.04 + 0.04 * i, 0.2), status="lost")
+    assert wait_for(lambda: any(e.kind == "occluded" for e in got["events"]), 5), got["events"]
+    ev = next(e for e in got["events"] if e.kind == "occluded")
+    assert "walking behind flat" in ev.reason, ev.reason
+    assert ev.data["visible"] >= 0.6 > ev.data["visible_ahead"], ev.data
+    assert not _inits(got)
+    f.frames(14, (0.12, 0.2), status="lost")  # he stops there: no velocity after 0.4 s, the init goes out
+    assert wait_for(lambda: _inits(got), 5), got["events"]
+    assert _inits(got)[0].x == pytest.approx(f.projected((0.12, 0.2)).x, abs=1e-6)
+
+
 def test_coasting_in_full_view_is_reanchored_without_stopping_the_robot(surveyed):
     user, got, studio = surveyed
     f = Feeder(user, studio, _look_at_pose7(*FRONT))

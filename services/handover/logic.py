@@ -29,6 +29,7 @@ CAMERA_LOSS_DEFAULTS = {"p_ref_floor": 0.3, "recover_pct": None}
 # likelihood test (a person walking in front), nor an unconfirmed init (that would loop)
 REANCHOR_CAUSES = ("coasting", "off_projection")
 MIN_INIT_H_PX = 4.0  # a projection smaller than this is no pose to initialize a tracker at
+VELOCITY_WINDOW_S = 0.4  # the overhead estimate's velocity over this long (its jitter, ~4 cm, is 0.1 m/s then)
 
 
 class HandoverParams(BaseModel):
@@ -65,6 +66,11 @@ class HandoverParams(BaseModel):
     # []: surveyed, nothing stands in the way.
     set_pieces: list[SetPiece] | None = None
     init_min_visible: float = Field(0.6, ge=0, le=1)
+    # … and no init while his walk, at the overhead estimate's velocity, puts less than that in
+    # sight this long ahead: an init as he goes behind a piece is confirmed on the piece's edge
+    # before the confirmation can tell (partial_occlusion cam2: an init at 0.78 surveyed, 0.30
+    # rendered and falling, held a flat for 0.5 s). 0: the position now only.
+    init_lookahead_s: float = Field(0.3, ge=0, le=2)
     reanchor: bool = True
     reanchor_min_visible: float = Field(0.95, ge=0, le=1)
     # two cameras against one overhead estimate: a confirmed track's distance test pauses while
@@ -418,9 +424,27 @@ class HandoverLogic:
             return None
         return pixel_ray(pose7_matrix(rs.camera_pose), rs.zoom_hfov_deg, cam.width, cam.height, t.x, t.y)
 
-    def _sight(self, state: schemas.RobotState, ov: schemas.Track3D) -> LineOfSight:
-        """How much of the presenter the camera of ``state`` sees past the surveyed set pieces."""
-        return line_of_sight(state.camera_pose[:3], (ov.x, ov.y, ov.z), self.height_m, self.p.set_pieces)
+    def _sight(self, state: schemas.RobotState, ov: schemas.Track3D, ahead_s: float = 0.0) -> LineOfSight:
+        """How much of the presenter the camera of ``state`` sees past the surveyed set pieces, where
+        the overhead estimate ``ov`` is, or where its velocity takes him in ``ahead_s``."""
+        x, y = ov.x, ov.y
+        if ahead_s > 0:
+            vx, vy = self._overhead_velocity(ov)
+            x, y = x + vx * ahead_s, y + vy * ahead_s
+        return line_of_sight(state.camera_pose[:3], (x, y, ov.z), self.height_m, self.p.set_pieces)
+
+    def _overhead_velocity(self, ov: schemas.Track3D) -> tuple[float, float]:
+        """Floor velocity of the overhead estimate over the VELOCITY_WINDOW_S before ``ov`` (m/s; 0
+        without an estimate that old in the history, or across a loss of the overhead track)."""
+        for ts, (old, lost) in reversed(self.overhead):
+            dt = ov.sim_time - ts
+            if dt <= 0:
+                continue  # ov itself, or newer (lockstep decides on earlier frames)
+            if lost:
+                return 0.0, 0.0
+            if dt >= VELOCITY_WINDOW_S:
+                return (ov.x - old.x) / dt, (ov.y - old.y) / dt
+        return 0.0, 0.0
 
     def _fresh_state(self, cam: CameraHandover, now: float) -> schemas.RobotState | None:
         """The robot's newest state, if not older than ``robot_state_max_age_s``."""
@@ -530,11 +554,14 @@ class HandoverLogic:
         pose = self._init_pose(cam, state, ov)
         if pose is not None and self.p.set_pieces:
             sight = self._sight(state, ov)
-            if sight.visible < self.p.init_min_visible:  # an init now would learn the set piece
+            ahead = self._sight(state, ov, self.p.init_lookahead_s) if self.p.init_lookahead_s > 0 else sight
+            if min(sight.visible, ahead.visible) < self.p.init_min_visible:  # an init would learn the piece
                 self.counters["init_deferred_occluded"] += 1
+                what = (f"behind {sight.blocked_by}" if sight.visible < self.p.init_min_visible
+                        else f"walking behind {ahead.blocked_by}")
                 self._set(cam, "lost" if cam.state == "lost" else "searching", "occluded",
-                          f"{cam.camera}: presenter behind {sight.blocked_by} in this camera's line of sight, "
-                          f"init deferred", latency, sim_time=now, data={"visible": round(sight.visible, 2)})
+                          f"{cam.camera}: presenter {what} in this camera's line of sight, init deferred", latency,
+                          sim_time=now, data={"visible": round(sight.visible, 2), "visible_ahead": round(ahead.visible, 2)})
                 return
         cam.last_attempt = now
         if pose is not None:

@@ -22,7 +22,8 @@ With the set surveyed (``set_pieces``: the pieces that can stand between the set
 sees past the set:
 
 3. no init while less than ``init_min_visible`` of his head and shoulders is in that camera's line
-   of sight (Event ``occluded``): initialised then, the tracker learns the set piece;
+   of sight, or will be ``init_lookahead_s`` ahead at the overhead estimate's velocity (Event
+   ``occluded``): initialised then, the tracker learns the set piece;
 4. a *re-anchor* instead of a loss: when the monitor gives up a confirmed track for coasting or for
    being off the overhead estimate (or a new lock off it, once) while the line of sight is clear
    (≥ ``reanchor_min_visible``), the projection in view and the robot's joints slow, the handover
