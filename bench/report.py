@@ -71,7 +71,7 @@ COMMANDS = {"closed_loop_ptz": "closed-loop --config deploy/studio-ptz.yaml --sc
             "handover": "handover --latency 0.06",
             "closed_loop_long": ("closed-loop --scenarios data/scenarios/gen_mixed_100110.yaml … gen_mixed_100119.yaml "
                                  "--frames 1500 --realtime-s 0 --name closed_loop_long"),
-            "handover_long": "handover --scenarios generated --seeds 100120-100129 --latency 0.06"}
+            "handover_long": "handover --scenarios generated --seeds 100130-100139 --latency 0.06"}
 
 
 def command(name: str) -> str:
