@@ -303,7 +303,7 @@ def test_no_init_while_a_set_piece_hides_the_presenter_from_the_camera(surveyed)
 
 
 def test_no_init_while_the_presenter_walks_behind_a_set_piece_and_one_once_he_stops(surveyed):
-    """In view now (≥ 0.89 of him past the flat's edge) but walking towards it at 1 m/s, 0.3 s
+    """In view now (0.78–0.89 of him past the flat's edge) but walking towards it at 1 m/s, 0.3 s
     from behind it: the init waits; standing at the same place, he is initialized."""
     user, got, studio = surveyed
     f = Feeder(user, studio, _look_at_pose7(*FRONT))
